@@ -33,11 +33,6 @@ class CellGrid {
   int CellOf(double x, double y, double z) const;
 
  private:
-  // Half shell: the 13 neighbours (dx, dy, dz) > (0, 0, 0), lexicographic.
-  static constexpr int kForward[13][3] = {
-      {1, 0, 0},  {1, 1, 0},  {0, 1, 0},  {-1, 1, 0},  {1, 0, 1}, {1, 1, 1}, {0, 1, 1},
-      {-1, 1, 1}, {1, -1, 1}, {0, -1, 1}, {-1, -1, 1}, {0, 0, 1}, {-1, 0, 1}};
-
   PeriodicBox box_;
   double range2_;
   int m_;                             // cells per side (1 = all pairs)
@@ -67,25 +62,49 @@ void CellGrid::ForEachPairWithin(F&& f) const {
     }
     return;
   }
+  // The half shell, the 13 neighbours (dx, dy, dz) > (0, 0, 0) of a cell, as runs of cells that are
+  // contiguous in the sorted arrays: the next cell in x, and four rows (dy, dz) = (1, 0), (-1, 1),
+  // (0, 1), (1, 1) of the three cells cx - 1 .. cx + 1. A row is split where it wraps in x. Fewer,
+  // longer loops than 13 single cells, since a cell of a dilute gas holds about one particle.
   const double length = box_.length;
+  static constexpr int kRows[4][2] = {{1, 0}, {-1, 1}, {0, 1}, {1, 1}};
+  const int m = m_;
+  auto wrap = [m](int raw) { return raw < 0 ? raw + m : (raw >= m ? raw - m : raw); };
+  auto image = [m, length](int raw) { return raw < 0 ? -length : (raw >= m ? length : 0.0); };
+  struct Run {
+    int begin, end;
+    double sx, sy, sz;
+  };
   int c = 0;
-  for (int cz = 0; cz < m_; ++cz) {
-    for (int cy = 0; cy < m_; ++cy) {
-      for (int cx = 0; cx < m_; ++cx, ++c) {
+  for (int cz = 0; cz < m; ++cz) {
+    for (int cy = 0; cy < m; ++cy) {
+      for (int cx = 0; cx < m; ++cx, ++c) {
         const int begin = cell_start_[c], end = cell_start_[c + 1];
         if (begin == end) continue;
-        // Neighbour cells and the shift that brings their periodic image next to this cell.
-        int cell[13];
-        double shift[13][3];
-        const int home[3] = {cx, cy, cz};
-        for (int k = 0; k < 13; ++k) {
-          int index[3];
-          for (int a = 0; a < 3; ++a) {
-            const int raw = home[a] + kForward[k][a];
-            index[a] = raw < 0 ? raw + m_ : (raw >= m_ ? raw - m_ : raw);
-            shift[k][a] = raw < 0 ? -length : (raw >= m_ ? length : 0.0);
+        Run runs[9];
+        int count = 0;
+        auto add_cells = [&](int row, int first, int last, double sx, double sy, double sz) {
+          // Cells first .. last (inclusive) of a row whose first cell index is `row`.
+          const int b = cell_start_[row + first], e = cell_start_[row + last + 1];
+          if (b < e) runs[count++] = {b, e, sx, sy, sz};
+        };
+        {
+          const int row = (cz * m + cy) * m;
+          add_cells(row, wrap(cx + 1), wrap(cx + 1), image(cx + 1), 0.0, 0.0);
+        }
+        for (const auto& d : kRows) {
+          const int ry = cy + d[0], rz = cz + d[1];
+          const int row = (wrap(rz) * m + wrap(ry)) * m;
+          const double sy = image(ry), sz = image(rz);
+          if (cx == 0) {
+            add_cells(row, m - 1, m - 1, -length, sy, sz);
+            add_cells(row, 0, 1, 0.0, sy, sz);
+          } else if (cx == m - 1) {
+            add_cells(row, m - 2, m - 1, 0.0, sy, sz);
+            add_cells(row, 0, 0, length, sy, sz);
+          } else {
+            add_cells(row, cx - 1, cx + 1, 0.0, sy, sz);
           }
-          cell[k] = (index[2] * m_ + index[1]) * m_ + index[0];
         }
         for (int a = begin; a < end; ++a) {
           const double xa = x[a], ya = y[a], za = z[a];
@@ -94,11 +113,11 @@ void CellGrid::ForEachPairWithin(F&& f) const {
             const double r2 = dx * dx + dy * dy + dz * dz;
             if (r2 < range2_) f(sorted_[a], sorted_[b], dx, dy, dz, r2);
           }
-          for (int k = 0; k < 13; ++k) {
+          for (int k = 0; k < count; ++k) {
             // The neighbour's image sits at its coordinates + shift: d = r_a - (r_b + shift).
-            const double xs = xa - shift[k][0], ys = ya - shift[k][1], zs = za - shift[k][2];
-            const int nend = cell_start_[cell[k] + 1];
-            for (int b = cell_start_[cell[k]]; b < nend; ++b) {
+            const Run& run = runs[k];
+            const double xs = xa - run.sx, ys = ya - run.sy, zs = za - run.sz;
+            for (int b = run.begin; b < run.end; ++b) {
               const double dx = xs - x[b], dy = ys - y[b], dz = zs - z[b];
               const double r2 = dx * dx + dy * dy + dz * dz;
               if (r2 < range2_) f(sorted_[a], sorted_[b], dx, dy, dz, r2);

@@ -64,6 +64,43 @@ TEST_P(ContactSearch, FindsExactlyTheOverlappingPairsOfABruteForceSearch) {
   EXPECT_NEAR(overlap, (diameter - min_distance) / diameter, 1e-14);
 }
 
+// The Verlet list must stay exact while particles move: every step is checked against the brute
+// force search, with steps large enough that the list is rebuilt several times.
+TEST(ContactDetector, PairListStaysExactWhileParticlesMove) {
+  const int n = 1500;
+  const double length = 12.0, diameter = 1.0, step = 0.02;
+  const PeriodicBox box{length};
+  Random rng(5, RandomPurpose::kPlacement);
+  Eigen::ArrayX3d r(n, 3);
+  for (int i = 0; i < n; ++i)
+    for (int k = 0; k < 3; ++k) r(i, k) = length * rng.Uniform();
+  ContactDetector detector(box, diameter, n);
+  std::vector<Contact> found;
+  for (int t = 0; t < 60; ++t) {
+    detector.Find(r, &found);
+    std::vector<std::pair<int, int>> expected;
+    for (int i = 0; i < n; ++i)
+      for (int j = i + 1; j < n; ++j) {
+        const double dx = box.MinimumImage(r(i, 0) - r(j, 0));
+        const double dy = box.MinimumImage(r(i, 1) - r(j, 1));
+        const double dz = box.MinimumImage(r(i, 2) - r(j, 2));
+        if (dx * dx + dy * dy + dz * dz < diameter * diameter) expected.emplace_back(i, j);
+      }
+    ASSERT_EQ(found.size(), expected.size()) << "step " << t;
+    for (size_t k = 0; k < found.size(); ++k) {
+      ASSERT_EQ(found[k].i, expected[k].first) << "step " << t;
+      ASSERT_EQ(found[k].j, expected[k].second) << "step " << t;
+    }
+    // Random displacements of up to `step` per axis, wrapped back into the box.
+    for (int i = 0; i < n; ++i)
+      for (int k = 0; k < 3; ++k) r(i, k) = box.Wrap(r(i, k) + step * (2 * rng.Uniform() - 1));
+  }
+  // Up to step * sqrt(3) = 0.035 per step against half a skin of 0.15: a rebuild every 4 or
+  // more steps, but more than one in 60 steps.
+  EXPECT_GT(detector.rebuilds(), 2);
+  EXPECT_LE(detector.rebuilds(), 16);
+}
+
 INSTANTIATE_TEST_SUITE_P(Grids, ContactSearch,
                          ::testing::Values(GridCase{300, 5.0, 1.0},    // 1 cell: all pairs
                                            GridCase{2000, 12.0, 1.0},  // 12^3 cells of side 1

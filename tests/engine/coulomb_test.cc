@@ -4,8 +4,10 @@
 
 #include <cmath>
 #include <numbers>
+#include <vector>
 
 #include "granq/coulomb/minimum_image_coulomb.h"
+#include "granq/error.h"
 #include "granq/random.h"
 
 namespace granq {
@@ -31,27 +33,71 @@ Eigen::Vector3d NearestImage(const Eigen::Vector3d& d, double length) {
   return best;
 }
 
+using Kernel = MinimumImageCoulomb::Kernel;
+
+// The kernels this CPU can run: the portable one always, the AVX-512 one where supported.
+std::vector<Kernel> AvailableKernels() {
+  std::vector<Kernel> kernels{Kernel::kPortable};
+  if (MinimumImageCoulomb::CpuHasAvx512()) kernels.push_back(Kernel::kAvx512);
+  return kernels;
+}
+
+TEST(MinimumImageCoulomb, AutoPicksTheWidestKernelTheCpuHas) {
+  MinimumImageCoulomb solver(PeriodicBox{5.0}, 1.0, 10, 1);
+  EXPECT_EQ(solver.kernel(),
+            MinimumImageCoulomb::CpuHasAvx512() ? Kernel::kAvx512 : Kernel::kPortable);
+  if (!MinimumImageCoulomb::CpuHasAvx512()) {
+    EXPECT_THROW(MinimumImageCoulomb(PeriodicBox{5.0}, 1.0, 10, 1, Kernel::kAvx512), Error);
+  }
+}
+
+// Both kernels, with N = 203 (not a multiple of the row block or of the vector width, so that
+// short blocks and masked column tails are exercised).
 TEST(MinimumImageCoulomb, MatchesBruteForceImageSearch) {
-  const int n = 200;
+  const int n = 203;
   const double length = 9.0, q = 0.8;
   const auto r = RandomPositions(n, length, 7);
-  MinimumImageCoulomb solver(PeriodicBox{length}, q, n, 2);
-  Eigen::ArrayX3d force;
-  const double energy = solver.ComputeForces(r, force);
+  for (Kernel kernel : AvailableKernels()) {
+    SCOPED_TRACE(static_cast<int>(kernel));
+    MinimumImageCoulomb solver(PeriodicBox{length}, q, n, 2, kernel);
+    Eigen::ArrayX3d force;
+    const double energy = solver.ComputeForces(r, force);
 
-  Eigen::ArrayX3d expect = Eigen::ArrayX3d::Zero(n, 3);
-  long double pair_energy = 0;
-  for (int i = 0; i < n; ++i)
-    for (int j = 0; j < n; ++j) {
-      if (i == j) continue;
-      const Eigen::Vector3d d = NearestImage((r.row(i) - r.row(j)).transpose().matrix(), length);
-      expect.row(i) += (q * q * d / std::pow(d.norm(), 3)).transpose().array();
-      if (i < j) pair_energy += q * q / d.norm();
-    }
-  const double background =
-      -n * n * q * q * (3 * std::log(2 + std::sqrt(3.0)) - std::numbers::pi / 2) / (2 * length);
-  EXPECT_NEAR(energy, static_cast<double>(pair_energy) + background, 1e-12 * std::abs(energy));
-  EXPECT_LT((force - expect).matrix().norm(), 1e-12 * expect.matrix().norm());
+    Eigen::ArrayX3d expect = Eigen::ArrayX3d::Zero(n, 3);
+    long double pair_energy = 0;
+    for (int i = 0; i < n; ++i)
+      for (int j = 0; j < n; ++j) {
+        if (i == j) continue;
+        const Eigen::Vector3d d = NearestImage((r.row(i) - r.row(j)).transpose().matrix(), length);
+        expect.row(i) += (q * q * d / std::pow(d.norm(), 3)).transpose().array();
+        if (i < j) pair_energy += q * q / d.norm();
+      }
+    const double background =
+        -n * n * q * q * (3 * std::log(2 + std::sqrt(3.0)) - std::numbers::pi / 2) / (2 * length);
+    EXPECT_NEAR(energy, static_cast<double>(pair_energy) + background, 1e-12 * std::abs(energy));
+    EXPECT_LT((force - expect).matrix().norm(), 1e-12 * expect.matrix().norm());
+    // Per particle too: a few ulp per pair (rsqrt refinement, FMA), summed over N pairs.
+    const Eigen::ArrayXd error = (force - expect).rowwise().norm();
+    const Eigen::ArrayXd size = expect.rowwise().norm();
+    EXPECT_LT((error / size).maxCoeff(), 1e-11);
+  }
+}
+
+// The two kernels add the same pair terms in different orders and roundings: they must agree to
+// roundoff (~1e-16 per pair, times the spread of the terms), on a larger system with tiles.
+TEST(MinimumImageCoulomb, KernelsAgreeToRoundoff) {
+  if (!MinimumImageCoulomb::CpuHasAvx512()) GTEST_SKIP() << "no AVX-512 on this CPU";
+  const int n = 1301;  // more than two column tiles
+  const double length = 23.0;
+  const auto r = RandomPositions(n, length, 13);
+  MinimumImageCoulomb portable(PeriodicBox{length}, 1.0, n, 2, Kernel::kPortable);
+  MinimumImageCoulomb avx512(PeriodicBox{length}, 1.0, n, 2, Kernel::kAvx512);
+  Eigen::ArrayX3d fp, fa;
+  const double ep = portable.ComputeForces(r, fp);
+  const double ea = avx512.ComputeForces(r, fa);
+  // The total nearly cancels against the background term: compare on the scale of the pair sum.
+  EXPECT_NEAR(ea, ep, 1e-13 * std::abs(ep - portable.BackgroundEnergy()));
+  EXPECT_LT((fa - fp).matrix().norm(), 1e-13 * fp.matrix().norm());
 }
 
 TEST(MinimumImageCoulomb, NewtonsThirdLawGivesZeroTotalForce) {
@@ -90,15 +136,17 @@ TEST(MinimumImageCoulomb, ForceIsMinusGradientOfEnergy) {
 TEST(MinimumImageCoulomb, BitIdenticalForAnyThreadCount) {
   const int n = 777;
   const auto r = RandomPositions(n, 15.0, 5);
-  Eigen::ArrayX3d reference;
-  MinimumImageCoulomb one(PeriodicBox{15.0}, 1.0, n, 1);
-  const double e1 = one.ComputeForces(r, reference);
-  for (int threads : {2, 3, 8}) {
-    MinimumImageCoulomb many(PeriodicBox{15.0}, 1.0, n, threads);
-    Eigen::ArrayX3d force;
-    const double e = many.ComputeForces(r, force);
-    EXPECT_EQ(e, e1) << threads;
-    EXPECT_TRUE((force == reference).all()) << threads;
+  for (Kernel kernel : AvailableKernels()) {
+    Eigen::ArrayX3d reference;
+    MinimumImageCoulomb one(PeriodicBox{15.0}, 1.0, n, 1, kernel);
+    const double e1 = one.ComputeForces(r, reference);
+    for (int threads : {2, 3, 8}) {
+      MinimumImageCoulomb many(PeriodicBox{15.0}, 1.0, n, threads, kernel);
+      Eigen::ArrayX3d force;
+      const double e = many.ComputeForces(r, force);
+      EXPECT_EQ(e, e1) << threads << " threads, kernel " << static_cast<int>(kernel);
+      EXPECT_TRUE((force == reference).all()) << threads << " threads";
+    }
   }
 }
 

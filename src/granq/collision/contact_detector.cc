@@ -5,26 +5,54 @@
 
 namespace granq {
 
-ContactDetector::ContactDetector(const PeriodicBox& box, double diameter, int64_t particles)
-    : grid_(box, diameter, particles), diameter_(diameter) {}
+ContactDetector::ContactDetector(const PeriodicBox& box, double diameter, int64_t particles,
+                                 double skin)
+    : box_(box),
+      diameter_(diameter),
+      half_skin2_(0.25 * skin * skin * diameter * diameter),
+      grid_(box, diameter * (1.0 + skin), particles) {}
+
+bool ContactDetector::MovedBeyondSkin(const Eigen::ArrayX3d& position) const {
+  if (reference_.rows() != position.rows()) return true;
+  const Eigen::Index n = position.rows();
+  for (Eigen::Index i = 0; i < n; ++i) {
+    const double dx = box_.MinimumImage(position(i, 0) - reference_(i, 0));
+    const double dy = box_.MinimumImage(position(i, 1) - reference_(i, 1));
+    const double dz = box_.MinimumImage(position(i, 2) - reference_(i, 2));
+    if (dx * dx + dy * dy + dz * dz > half_skin2_) return true;
+  }
+  return false;
+}
+
+void ContactDetector::Rebuild(const Eigen::ArrayX3d& position) {
+  candidates_.clear();
+  grid_.Build(position);
+  grid_.ForEachPairWithin([&](int i, int j, double, double, double, double) {
+    candidates_.emplace_back(std::min(i, j), std::max(i, j));
+  });
+  std::sort(candidates_.begin(), candidates_.end());
+  reference_ = position;
+  ++rebuilds_;
+}
 
 double ContactDetector::Find(const Eigen::ArrayX3d& position, std::vector<Contact>* contacts) {
   contacts->clear();
-  grid_.Build(position);
+  if (MovedBeyondSkin(position)) Rebuild(position);
+  const double d2 = diameter_ * diameter_;
   double min_distance = diameter_;
-  grid_.ForEachPairWithin([&](int i, int j, double dx, double dy, double dz, double r2) {
+  // Candidates are sorted by (i, j), so the contacts are too.
+  for (const auto& [i, j] : candidates_) {
+    const double dx = box_.MinimumImage(position(i, 0) - position(j, 0));
+    const double dy = box_.MinimumImage(position(i, 1) - position(j, 1));
+    const double dz = box_.MinimumImage(position(i, 2) - position(j, 2));
+    const double r2 = dx * dx + dy * dy + dz * dz;
+    if (r2 >= d2) continue;
     const double r = std::sqrt(r2);
     const double inv = r > 0.0 ? 1.0 / r : 0.0;
-    // Store as i < j with n pointing from j to i.
-    if (i < j) {
-      contacts->push_back({i, j, dx * inv, dy * inv, dz * inv, r});
-    } else {
-      contacts->push_back({j, i, -dx * inv, -dy * inv, -dz * inv, r});
-    }
+    // n points from j to i.
+    contacts->push_back({i, j, dx * inv, dy * inv, dz * inv, r});
     min_distance = std::min(min_distance, r);
-  });
-  std::sort(contacts->begin(), contacts->end(),
-            [](const Contact& a, const Contact& b) { return a.i != b.i ? a.i < b.i : a.j < b.j; });
+  }
   return (diameter_ - min_distance) / diameter_;
 }
 

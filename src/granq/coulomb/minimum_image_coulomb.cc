@@ -1,9 +1,20 @@
 #include "granq/coulomb/minimum_image_coulomb.h"
 
+#include <omp.h>
+
 #include <algorithm>
 #include <cmath>
 
 #include "granq/error.h"
+
+#if defined(__x86_64__)
+#include <immintrin.h>
+#define GRANQ_HAVE_AVX512_KERNEL 1
+// GCC 12's AVX-512 reductions and roundscale start from _mm512_undefined_pd(), which its own
+// -Wuninitialized then reports when inlined here; the values are never read.
+#pragma GCC diagnostic ignored "-Wuninitialized"
+#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+#endif
 
 namespace granq {
 namespace {
@@ -11,24 +22,31 @@ namespace {
 // Fixed, thread-count independent: enough chunks to balance 2-16 threads dynamically.
 constexpr int kChunks = 16;
 
-// Partial sums per row: a fixed number of lanes whatever the vector width, so that AVX-512,
-// AVX2 and SSE2 builds add in the same order and give the same bits.
+// Rows per register block of the AVX-512 kernel; chunk boundaries are multiples of it.
+constexpr Eigen::Index kRowBlock = 4;
+
+// Columns per tile: x, y, z and the three force columns of a tile take 6 * 8 * 512 = 24 KiB,
+// half of a 48 KiB L1.
+constexpr Eigen::Index kTile = 512;
+
+// ---- portable kernel ---------------------------------------------------------------------
+
+// Partial sums per row: a fixed number of lanes whatever the vector width, so that the AVX2 and
+// SSE2 clones add in the same order and give the same bits.
 constexpr int kLanes = 8;
 
-// Minimum image of a component in (-L, L), branch-free (positions are in [0, L)).
-inline double Nearest(double d, double length, double half) {
-  d -= length * static_cast<double>(d > half);
-  d += length * static_cast<double>(d < -half);
+// Nearest image of a box-unit difference in (-1, 1), branch-free.
+inline double Nearest(double d) {
+  d -= static_cast<double>(d > 0.5);
+  d += static_cast<double>(d < -0.5);
   return d;
 }
 
-// Pair forces (unit charges) of rows [begin, end) against all j > i, added to (bx, by, bz);
-// returns the sum of 1/r. Compiled for AVX-512, AVX2 and baseline x86-64, picked at load time;
-// all three give identical results (kLanes partial sums, IEEE sqrt and division, no FMA).
-__attribute__((target_clones("arch=x86-64-v4", "arch=x86-64-v3", "default"))) double AccumulateRows(
+// Pair forces (unit charges, box units) of rows [begin, end) against all j > i, added to
+// (bx, by, bz); returns the sum of 1/s.
+__attribute__((target_clones("arch=x86-64-v3", "default"))) double AccumulateRowsPortable(
     Eigen::Index begin, Eigen::Index end, Eigen::Index n, const double* x, const double* y,
-    const double* z, double length, double* bx, double* by, double* bz) {
-  const double half = 0.5 * length;
+    const double* z, double* bx, double* by, double* bz) {
   double energy = 0.0;
   for (Eigen::Index i = begin; i < end; ++i) {
     const double xi = x[i], yi = y[i], zi = z[i];
@@ -43,9 +61,9 @@ __attribute__((target_clones("arch=x86-64-v4", "arch=x86-64-v3", "default"))) do
       double* bzj = bz + j;
 #pragma omp simd
       for (int l = 0; l < kLanes; ++l) {
-        const double dx = Nearest(xi - xj[l], length, half);
-        const double dy = Nearest(yi - yj[l], length, half);
-        const double dz = Nearest(zi - zj[l], length, half);
+        const double dx = Nearest(xi - xj[l]);
+        const double dy = Nearest(yi - yj[l]);
+        const double dz = Nearest(zi - zj[l]);
         const double inv_r = 1.0 / std::sqrt(dx * dx + dy * dy + dz * dz);
         const double inv_r3 = inv_r * inv_r * inv_r;
         const double px = dx * inv_r3, py = dy * inv_r3, pz = dz * inv_r3;
@@ -59,9 +77,9 @@ __attribute__((target_clones("arch=x86-64-v4", "arch=x86-64-v3", "default"))) do
       }
     }
     for (int l = 0; j < n; ++j, ++l) {  // the last < kLanes pairs, into the same lanes
-      const double dx = Nearest(xi - x[j], length, half);
-      const double dy = Nearest(yi - y[j], length, half);
-      const double dz = Nearest(zi - z[j], length, half);
+      const double dx = Nearest(xi - x[j]);
+      const double dy = Nearest(yi - y[j]);
+      const double dz = Nearest(zi - z[j]);
       const double inv_r = 1.0 / std::sqrt(dx * dx + dy * dy + dz * dz);
       const double inv_r3 = inv_r * inv_r * inv_r;
       const double px = dx * inv_r3, py = dy * inv_r3, pz = dz * inv_r3;
@@ -88,15 +106,165 @@ __attribute__((target_clones("arch=x86-64-v4", "arch=x86-64-v3", "default"))) do
   return energy;
 }
 
+// ---- AVX-512 kernel ----------------------------------------------------------------------
+
+#ifdef GRANQ_HAVE_AVX512_KERNEL
+#define GRANQ_AVX512 __attribute__((target("avx512f,avx512dq,fma")))
+
+// Nearest image in box units: d - round(d).
+GRANQ_AVX512 inline __m512d NearestImage(__m512d d) {
+  return _mm512_sub_pd(d, _mm512_roundscale_pd(d, _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC));
+}
+
+// 1/sqrt(r2): y0 = vrsqrt14pd (relative error |d| < 2^-14), then one fourth-order
+// Householder step. With e = 1 - r2 y0^2, 1/sqrt(r2) = y0 (1 - e)^(-1/2)
+// = y0 (1 + e/2 + 3e^2/8 + 5e^3/16 + O(e^4)), and |e| ~ 2|d| < 2^-13, so the truncation is
+// ~(35/128) e^4 < 2^-53: the result is within a few ulp of 1/sqrt. 6 operations.
+GRANQ_AVX512 inline __m512d InverseSqrt(__m512d r2) {
+  const __m512d y0 = _mm512_rsqrt14_pd(r2);
+  const __m512d e = _mm512_fnmadd_pd(r2, _mm512_mul_pd(y0, y0), _mm512_set1_pd(1.0));
+  __m512d p = _mm512_fmadd_pd(_mm512_set1_pd(5.0 / 16.0), e, _mm512_set1_pd(3.0 / 8.0));
+  p = _mm512_fmadd_pd(p, e, _mm512_set1_pd(0.5));
+  p = _mm512_fmadd_pd(p, e, _mm512_set1_pd(1.0));
+  return _mm512_mul_pd(y0, p);
+}
+
+// One scalar pair (i, j), j > i, with the scalar analogue of the vector arithmetic.
+inline double ScalarPair(Eigen::Index i, Eigen::Index j, const double* x, const double* y,
+                         const double* z, double* bx, double* by, double* bz) {
+  const double dx = x[i] - x[j] - std::nearbyint(x[i] - x[j]);
+  const double dy = y[i] - y[j] - std::nearbyint(y[i] - y[j]);
+  const double dz = z[i] - z[j] - std::nearbyint(z[i] - z[j]);
+  const double inv_r = 1.0 / std::sqrt(dx * dx + dy * dy + dz * dz);
+  const double inv_r3 = inv_r * inv_r * inv_r;
+  bx[i] += dx * inv_r3;
+  by[i] += dy * inv_r3;
+  bz[i] += dz * inv_r3;
+  bx[j] -= dx * inv_r3;
+  by[j] -= dy * inv_r3;
+  bz[j] -= dz * inv_r3;
+  return inv_r;
+}
+
+// One column vector j .. j + 7 (lanes beyond `lanes` unused) against the rows of a block.
+template <bool kMasked>
+GRANQ_AVX512 inline void RowBlockAgainstVector(Eigen::Index j, __mmask8 lanes, const __m512d* xi,
+                                               const __m512d* yi, const __m512d* zi,
+                                               const double* x, const double* y, const double* z,
+                                               double* bx, double* by, double* bz, __m512d* fx,
+                                               __m512d* fy, __m512d* fz, __m512d& energy) {
+  const __m512d xj = kMasked ? _mm512_maskz_loadu_pd(lanes, x + j) : _mm512_loadu_pd(x + j);
+  const __m512d yj = kMasked ? _mm512_maskz_loadu_pd(lanes, y + j) : _mm512_loadu_pd(y + j);
+  const __m512d zj = kMasked ? _mm512_maskz_loadu_pd(lanes, z + j) : _mm512_loadu_pd(z + j);
+  __m512d gx = _mm512_setzero_pd(), gy = _mm512_setzero_pd(), gz = _mm512_setzero_pd();
+  __m512d e = _mm512_setzero_pd();
+  for (int r = 0; r < kRowBlock; ++r) {
+    const __m512d dx = NearestImage(_mm512_sub_pd(xi[r], xj));
+    const __m512d dy = NearestImage(_mm512_sub_pd(yi[r], yj));
+    const __m512d dz = NearestImage(_mm512_sub_pd(zi[r], zj));
+    const __m512d r2 = _mm512_fmadd_pd(dz, dz, _mm512_fmadd_pd(dy, dy, _mm512_mul_pd(dx, dx)));
+    // Masked lanes are zeroed before they reach any sum (their r2 may be anything).
+    const __m512d inv_r = kMasked ? _mm512_maskz_mov_pd(lanes, InverseSqrt(r2)) : InverseSqrt(r2);
+    const __m512d inv_r3 = _mm512_mul_pd(_mm512_mul_pd(inv_r, inv_r), inv_r);
+    const __m512d px = _mm512_mul_pd(dx, inv_r3);
+    const __m512d py = _mm512_mul_pd(dy, inv_r3);
+    const __m512d pz = _mm512_mul_pd(dz, inv_r3);
+    fx[r] = _mm512_add_pd(fx[r], px);
+    fy[r] = _mm512_add_pd(fy[r], py);
+    fz[r] = _mm512_add_pd(fz[r], pz);
+    gx = _mm512_add_pd(gx, px);
+    gy = _mm512_add_pd(gy, py);
+    gz = _mm512_add_pd(gz, pz);
+    e = _mm512_add_pd(e, inv_r);
+  }
+  energy = _mm512_add_pd(energy, e);
+  // Newton's third law: the column particles get minus the sum over the block's rows.
+  if (kMasked) {
+    _mm512_mask_storeu_pd(bx + j, lanes, _mm512_sub_pd(_mm512_maskz_loadu_pd(lanes, bx + j), gx));
+    _mm512_mask_storeu_pd(by + j, lanes, _mm512_sub_pd(_mm512_maskz_loadu_pd(lanes, by + j), gy));
+    _mm512_mask_storeu_pd(bz + j, lanes, _mm512_sub_pd(_mm512_maskz_loadu_pd(lanes, bz + j), gz));
+  } else {
+    _mm512_storeu_pd(bx + j, _mm512_sub_pd(_mm512_loadu_pd(bx + j), gx));
+    _mm512_storeu_pd(by + j, _mm512_sub_pd(_mm512_loadu_pd(by + j), gy));
+    _mm512_storeu_pd(bz + j, _mm512_sub_pd(_mm512_loadu_pd(bz + j), gz));
+  }
+}
+
+// Rows [i0, i0 + kRowBlock) against columns [j0, j1), all j > i0 + kRowBlock - 1.
+GRANQ_AVX512 inline __m512d RowBlockAgainstColumns(Eigen::Index i0, Eigen::Index j0,
+                                                   Eigen::Index j1, const double* x,
+                                                   const double* y, const double* z, double* bx,
+                                                   double* by, double* bz, __m512d energy) {
+  __m512d xi[kRowBlock], yi[kRowBlock], zi[kRowBlock];
+  __m512d fx[kRowBlock], fy[kRowBlock], fz[kRowBlock];
+  for (int r = 0; r < kRowBlock; ++r) {
+    xi[r] = _mm512_set1_pd(x[i0 + r]);
+    yi[r] = _mm512_set1_pd(y[i0 + r]);
+    zi[r] = _mm512_set1_pd(z[i0 + r]);
+    fx[r] = fy[r] = fz[r] = _mm512_setzero_pd();
+  }
+  Eigen::Index j = j0;
+  for (; j + 8 <= j1; j += 8)
+    RowBlockAgainstVector<false>(j, 0xFF, xi, yi, zi, x, y, z, bx, by, bz, fx, fy, fz, energy);
+  if (j < j1) {
+    const __mmask8 lanes = static_cast<__mmask8>((1u << (j1 - j)) - 1u);
+    RowBlockAgainstVector<true>(j, lanes, xi, yi, zi, x, y, z, bx, by, bz, fx, fy, fz, energy);
+  }
+  for (int r = 0; r < kRowBlock; ++r) {
+    bx[i0 + r] += _mm512_reduce_add_pd(fx[r]);
+    by[i0 + r] += _mm512_reduce_add_pd(fy[r]);
+    bz[i0 + r] += _mm512_reduce_add_pd(fz[r]);
+  }
+  return energy;
+}
+
+// Rows [begin, end) (begin a multiple of kRowBlock) against all j > i; returns the sum of 1/s.
+GRANQ_AVX512 double AccumulateRowsAvx512(Eigen::Index begin, Eigen::Index end, Eigen::Index n,
+                                         const double* x, const double* y, const double* z,
+                                         double* bx, double* by, double* bz) {
+  double energy = 0.0;
+  // Pairs inside each row block (and all pairs of a short last block), scalar.
+  for (Eigen::Index i0 = begin; i0 < end; i0 += kRowBlock) {
+    const Eigen::Index i1 = std::min(i0 + kRowBlock, n);
+    for (Eigen::Index i = i0; i < i1; ++i)
+      for (Eigen::Index j = i + 1; j < i1; ++j) energy += ScalarPair(i, j, x, y, z, bx, by, bz);
+  }
+  // Full row blocks against the columns past them, tile by tile.
+  __m512d energy_lanes = _mm512_setzero_pd();
+  for (Eigen::Index tile = (begin / kTile) * kTile; tile < n; tile += kTile) {
+    const Eigen::Index tile_end = std::min(tile + kTile, n);
+    for (Eigen::Index i0 = begin; i0 + kRowBlock <= end && i0 + kRowBlock < tile_end;
+         i0 += kRowBlock) {
+      const Eigen::Index j0 = std::max(i0 + kRowBlock, tile);
+      energy_lanes = RowBlockAgainstColumns(i0, j0, tile_end, x, y, z, bx, by, bz, energy_lanes);
+    }
+  }
+  return energy + _mm512_reduce_add_pd(energy_lanes);
+}
+#endif  // GRANQ_HAVE_AVX512_KERNEL
+
 }  // namespace
 
+bool MinimumImageCoulomb::CpuHasAvx512() {
+#ifdef GRANQ_HAVE_AVX512_KERNEL
+  return __builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512dq");
+#else
+  return false;
+#endif
+}
+
 MinimumImageCoulomb::MinimumImageCoulomb(const PeriodicBox& box, double charge,
-                                         Eigen::Index particles, int threads)
+                                         Eigen::Index particles, int threads, Kernel kernel)
     : box_(box),
       charge_squared_(charge * charge),
       particles_(particles),
-      threads_(std::max(1, threads)) {
-  // Row i has N - 1 - i pairs; cut the triangle into chunks of about equal pair counts.
+      threads_(std::max(1, threads)),
+      kernel_(kernel) {
+  if (kernel_ == Kernel::kAuto) kernel_ = CpuHasAvx512() ? Kernel::kAvx512 : Kernel::kPortable;
+  if (kernel_ == Kernel::kAvx512 && !CpuHasAvx512())
+    throw Error("minimum-image AVX-512 kernel requested on a CPU without AVX-512");
+  // Row i has N - 1 - i pairs; cut the triangle into chunks of about equal pair counts, at
+  // multiples of the row block.
   const double n = static_cast<double>(particles);
   const double total = 0.5 * n * (n - 1.0);
   chunk_begin_.assign(kChunks + 1, particles);
@@ -106,11 +274,13 @@ MinimumImageCoulomb::MinimumImageCoulomb(const PeriodicBox& box, double charge,
   for (int c = 1; c < kChunks; ++c) {
     const double target = total * c / kChunks;
     while (row < particles && pairs_before < target) {
-      pairs_before += static_cast<double>(particles - 1 - row);
-      ++row;
+      for (Eigen::Index r = row; r < std::min(row + kRowBlock, particles); ++r)
+        pairs_before += static_cast<double>(particles - 1 - r);
+      row = std::min(row + kRowBlock, particles);
     }
     chunk_begin_[c] = row;
   }
+  scaled_.setZero(particles, 3);
   chunk_force_.setZero(particles, 3 * kChunks);
   chunk_energy_.assign(kChunks, 0.0);
 }
@@ -123,36 +293,55 @@ double MinimumImageCoulomb::BackgroundEnergy() const {
 double MinimumImageCoulomb::ComputeForces(const Eigen::ArrayX3d& position, Eigen::ArrayX3d& force) {
   const Eigen::Index n = position.rows();
   if (n != particles_) throw Error("minimum-image solver built for another particle count");
-  const double* x = position.col(0).data();
-  const double* y = position.col(1).data();
-  const double* z = position.col(2).data();
   const double length = box_.length;
+  scaled_ = position / length;
+  const double* x = scaled_.col(0).data();
+  const double* y = scaled_.col(1).data();
+  const double* z = scaled_.col(2).data();
+  const bool avx512 = kernel_ == Kernel::kAvx512;
 
 #pragma omp parallel for schedule(dynamic, 1) num_threads(threads_)
   for (int c = 0; c < kChunks; ++c) {
     double* bx = chunk_force_.col(3 * c).data();
     double* by = chunk_force_.col(3 * c + 1).data();
     double* bz = chunk_force_.col(3 * c + 2).data();
-    std::fill(bx, bx + n, 0.0);
-    std::fill(by, by + n, 0.0);
-    std::fill(bz, bz + n, 0.0);
-    chunk_energy_[c] =
-        AccumulateRows(chunk_begin_[c], chunk_begin_[c + 1], n, x, y, z, length, bx, by, bz);
+    // Chunk c touches rows >= its first row only.
+    const Eigen::Index first = chunk_begin_[c];
+    std::fill(bx + first, bx + n, 0.0);
+    std::fill(by + first, by + n, 0.0);
+    std::fill(bz + first, bz + n, 0.0);
+#ifdef GRANQ_HAVE_AVX512_KERNEL
+    if (avx512) {
+      chunk_energy_[c] = AccumulateRowsAvx512(first, chunk_begin_[c + 1], n, x, y, z, bx, by, bz);
+      continue;
+    }
+#endif
+    chunk_energy_[c] = AccumulateRowsPortable(first, chunk_begin_[c + 1], n, x, y, z, bx, by, bz);
   }
 
-  // Sum the chunk buffers in chunk order (bit-identical whatever the thread count).
+  // Sum the chunk buffers in chunk order (bit-identical whatever the thread count); box units
+  // back to physical: F = q^2 s / (L^2 |s|^3), E = q^2 / (L |s|).
   force.resize(n, 3);
-#pragma omp parallel for schedule(static) num_threads(threads_)
-  for (Eigen::Index i = 0; i < n; ++i) {
+  const double force_unit = charge_squared_ / (length * length);
+  // Chunk c only wrote rows >= its first row: add the buffers chunk after chunk, per thread on
+  // a fixed slice of rows, so that every element sums its chunks in chunk order.
+#pragma omp parallel num_threads(threads_)
+  {
+    const int threads = omp_get_num_threads(), t = omp_get_thread_num();
+    const Eigen::Index lo = n * t / threads, hi = n * (t + 1) / threads;
     for (int k = 0; k < 3; ++k) {
-      double sum = 0.0;
-      for (int c = 0; c < kChunks; ++c) sum += chunk_force_(i, 3 * c + k);
-      force(i, k) = charge_squared_ * sum;
+      double* out = force.col(k).data();
+      std::fill(out + lo, out + hi, 0.0);
+      for (int c = 0; c < kChunks; ++c) {
+        const double* in = chunk_force_.col(3 * c + k).data();
+        for (Eigen::Index i = std::max(lo, chunk_begin_[c]); i < hi; ++i) out[i] += in[i];
+      }
+      for (Eigen::Index i = lo; i < hi; ++i) out[i] *= force_unit;
     }
   }
   double energy = 0.0;
   for (double e : chunk_energy_) energy += e;
-  return charge_squared_ * energy + BackgroundEnergy();
+  return charge_squared_ / length * energy + BackgroundEnergy();
 }
 
 }  // namespace granq
