@@ -34,6 +34,7 @@ add_library(granq_server_lib STATIC
   service/fair_queue.cc
   service/job_manager.cc
   service/simulation_service.cc
+  service/store_writer.cc
   service/telemetry_hub.cc
 )
 target_include_directories(granq_server_lib PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})

@@ -7,12 +7,14 @@
 #include <cmath>
 #include <cstdio>
 #include <limits>
+#include <map>
 #include <random>
 
 #include "granq/error.h"
 #include "granq/io/output_directory.h"
 #include "granq/simulation.h"
 #include "service/proto_convert.h"
+#include "service/store_writer.h"
 #include "spec/convert.h"
 #include "spec/validate.h"
 
@@ -50,7 +52,9 @@ Status NotFound(const std::string& run_id) {
 }
 
 // Outputs of one run: telemetry batched into the store and published live, g(r), snapshots
-// and checkpoints as files under the run's directory indexed in the store.
+// and checkpoints as files under the run's directory indexed in the store. The simulation
+// thread only converts and publishes; every store commit and file write runs in order on the
+// run's StoreWriter (issue 6: the service must not slow the run down).
 class StoreSink final : public granq::RunSink {
  public:
   StoreSink(JobStore& store, TelemetryHub& hub, Run& run, const granq::SimulationConfig& config,
@@ -59,13 +63,17 @@ class StoreSink final : public granq::RunSink {
       : store_(store),
         hub_(hub),
         run_(run),
+        run_id_(run.id()),
         config_(config),
         data_dir_(std::move(data_dir)),
         run_dir_(std::move(run_dir)),
         control_(control),
         checkpoint_interval_(checkpoint_interval),
-        stored_(store.TelemetryCount(run.id())) {
+        stored_(store.TelemetryCount(run.id())),
+        snapshots_(static_cast<int>(store.ListArtifacts(run.id(), "snapshot").size())) {
     last_flush_ = last_checkpoint_ = std::chrono::steady_clock::now();
+    for (const auto& a : store.ListArtifacts(run.id(), "snapshot"))
+      snapshot_index_of_step_[a.step] = a.index;
   }
 
   void OnTelemetry(const granq::TelemetrySample& sample) override {
@@ -75,52 +83,61 @@ class StoreSink final : public granq::RunSink {
     run_.set_temperature(sample.temperature);
     run_.set_progress(granq::RunProgress(config_, sample));
     // A run resumed from a checkpoint recomputes, bit for bit, samples it stored already.
-    if (p.seq() < stored_) return;
+    if (p.seq() < stored_ + static_cast<int64_t>(batch_.size())) return;
     batch_.push_back(p);
     hub_.Publish(run_.id(), p);
     const auto now = std::chrono::steady_clock::now();
-    if (batch_.size() >= 64 || now - last_flush_ > std::chrono::milliseconds(250)) Flush();
+    if (batch_.size() >= 64 || now - last_flush_ > std::chrono::milliseconds(250)) PostFlush();
     if (now - last_checkpoint_ > checkpoint_interval_) control_.checkpoint_now = true;
   }
 
   void OnRadialDistribution(const granq::RadialDistributionFrame& frame) override {
     auto p = ToProto(frame);
     p.set_run_id(run_.id());
-    store_.PutRdf(run_.id(), p);
+    writer_.Post([this, p = std::move(p)] { store_.PutRdf(run_id_, p); });
   }
 
   void OnSnapshot(const granq::Snapshot& snapshot) override {
-    const auto existing = store_.ListArtifacts(run_.id(), "snapshot");
-    int index = static_cast<int>(existing.size());
-    for (const auto& a : existing) {
-      if (a.step == snapshot.step) index = a.index;  // recomputed after a resume
+    int index = snapshots_;
+    if (auto it = snapshot_index_of_step_.find(snapshot.step);
+        it != snapshot_index_of_step_.end()) {
+      index = it->second;  // recomputed after a resume
+    } else {
+      snapshot_index_of_step_[snapshot.step] = index;
+      ++snapshots_;
     }
     char name[48];
     std::snprintf(name, sizeof name, "snapshots/%06d.xyz", index);
-    const std::string xyz = granq::ToExtendedXyz(snapshot);
-    fs::create_directories(run_dir_ / "snapshots");
-    granq::WriteFileAtomically(run_dir_ / name, xyz);
-    store_.PutArtifact({run_.id(), "snapshot", index, snapshot.step, snapshot.time,
-                        snapshot.position.rows(), fs::relative(run_dir_ / name, data_dir_),
-                        static_cast<int64_t>(xyz.size()), Sha256Hex(xyz)});
+    std::string xyz = granq::ToExtendedXyz(snapshot);
+    const int64_t particles = snapshot.position.rows();
+    writer_.Post([this, name = std::string(name), xyz = std::move(xyz), index, particles,
+                  step = snapshot.step, time = snapshot.time] {
+      fs::create_directories(run_dir_ / "snapshots");
+      granq::WriteFileAtomically(run_dir_ / name, xyz);
+      store_.PutArtifact({run_id_, "snapshot", index, step, time, particles,
+                          fs::relative(run_dir_ / name, data_dir_),
+                          static_cast<int64_t>(xyz.size()), Sha256Hex(xyz)});
+    });
   }
 
   void OnCheckpoint(int64_t step, const std::string& bytes) override {
-    Flush();  // the telemetry a checkpoint claims is stored before the checkpoint
+    PostFlush();  // the telemetry a checkpoint claims is stored before the checkpoint
     // A new file per step, recorded in the store before the previous one goes: a crash at any
     // point leaves the store naming a complete file whose checksum matches.
     char name[48];
     std::snprintf(name, sizeof name, "checkpoint-%012lld.bin", static_cast<long long>(step));
-    const auto previous = store_.LatestArtifact(run_.id(), "checkpoint");
-    granq::WriteFileAtomically(run_dir_ / name, bytes);
-    store_.PutArtifact({run_.id(), "checkpoint", 0, step, run_.time(),
-                        static_cast<int64_t>(config_.particles),
-                        fs::relative(run_dir_ / name, data_dir_),
-                        static_cast<int64_t>(bytes.size()), Sha256Hex(bytes)});
-    if (previous && fs::path(previous->path).filename() != name) {
-      std::error_code ignored;
-      fs::remove(data_dir_ / previous->path, ignored);
-    }
+    writer_.Post([this, name = std::string(name), bytes, step, time = run_.time()] {
+      const auto previous = store_.LatestArtifact(run_id_, "checkpoint");
+      granq::WriteFileAtomically(run_dir_ / name, bytes);
+      store_.PutArtifact({run_id_, "checkpoint", 0, step, time,
+                          static_cast<int64_t>(config_.particles),
+                          fs::relative(run_dir_ / name, data_dir_),
+                          static_cast<int64_t>(bytes.size()), Sha256Hex(bytes)});
+      if (previous && fs::path(previous->path).filename() != name) {
+        std::error_code ignored;
+        fs::remove(data_dir_ / previous->path, ignored);
+      }
+    });
     last_checkpoint_ = std::chrono::steady_clock::now();
   }
 
@@ -130,31 +147,44 @@ class StoreSink final : public granq::RunSink {
       if (known == warning) return;
     }
     run_.add_warnings(warning);
-    store_.UpdateRun(run_);
+    writer_.Post([this, copy = run_] { store_.UpdateRun(copy); });
   }
 
+  // Everything so far committed: the run's row and telemetry, g(r), files. Rethrows a failed
+  // write. Called before the run's final state is recorded.
   void Flush() {
-    if (!batch_.empty()) {
-      store_.AppendTelemetry(run_.id(), batch_);
-      stored_ += static_cast<int64_t>(batch_.size());
-      batch_.clear();
-    }
-    run_.set_telemetry_samples(stored_);
-    store_.UpdateRun(run_);
-    last_flush_ = std::chrono::steady_clock::now();
+    PostFlush();
+    writer_.Drain();
   }
 
  private:
+  // Queues the pending telemetry batch and the run's progress fields as one write.
+  void PostFlush() {
+    stored_ += static_cast<int64_t>(batch_.size());
+    run_.set_telemetry_samples(stored_);
+    writer_.Post([this, batch = std::move(batch_), copy = run_] {
+      if (!batch.empty()) store_.AppendTelemetry(run_id_, batch);
+      store_.UpdateRun(copy);
+    });
+    batch_.clear();
+    last_flush_ = std::chrono::steady_clock::now();
+  }
+
   JobStore& store_;
   TelemetryHub& hub_;
-  Run& run_;
+  Run& run_;  // updated by the simulation thread only; tasks get copies
+  const std::string run_id_;
   const granq::SimulationConfig& config_;
   fs::path data_dir_, run_dir_;
   RunControl& control_;
   std::chrono::seconds checkpoint_interval_;
-  int64_t stored_;
+  int64_t stored_;  // samples committed or queued for the writer
+  int snapshots_;   // snapshot indices given out
+  std::map<int64_t, int> snapshot_index_of_step_;
   std::vector<granq::v1::TelemetrySample> batch_;
   std::chrono::steady_clock::time_point last_flush_, last_checkpoint_;
+  // Last member: destroyed (drained and joined) first, while the members its tasks use live.
+  StoreWriter writer_;
 };
 
 }  // namespace
