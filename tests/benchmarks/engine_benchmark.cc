@@ -1,5 +1,12 @@
-// Minimum-image force and full hybrid step. Reports pairs per second (counter "pairs/s").
+// Minimum-image force and full hybrid step. Reports pairs per second (counter "pairs/s") and
+// floating-point operations per second of the pair kernel ("flops/s", counting an FMA as 2),
+// to be read against BM_FmaPeak, the FMA throughput of the same cores measured in the same run.
 #include <benchmark/benchmark.h>
+#include <immintrin.h>
+#include <omp.h>
+
+// GCC 12's _mm512_reduce_add_pd starts from _mm512_undefined_pd(), which -Wuninitialized reports.
+#pragma GCC diagnostic ignored "-Wuninitialized"
 
 #include "granq/coulomb/ewald_coulomb.h"
 #include "granq/coulomb/minimum_image_coulomb.h"
@@ -20,22 +27,67 @@ SimulationConfig Gas(int n, int threads, double charge = 0.5) {
   return c;
 }
 
+// Floating-point operations per pair of the AVX-512 kernel (minimum_image_coulomb.cc), FMA = 2:
+// differences 3, nearest image 3 (the roundings not counted), r^2 5, 1/r 11 (rsqrt14 1, e 3,
+// polynomial 6, product 1), 1/r^3 2, force components 3, row sums 3, column sums 3, energy 1.
+constexpr double kFlopsPerPair = 34.0;
+
 void BM_MinimumImageForce(benchmark::State& state) {
   const int n = static_cast<int>(state.range(0));
   const int threads = static_cast<int>(state.range(1));
+  const auto kernel = static_cast<MinimumImageCoulomb::Kernel>(state.range(2));
+  if (kernel == MinimumImageCoulomb::Kernel::kAvx512 && !MinimumImageCoulomb::CpuHasAvx512()) {
+    state.SkipWithError("no AVX-512 on this CPU");
+    return;
+  }
   Simulation sim(Gas(n, 1));
-  MinimumImageCoulomb solver(sim.box(), 0.5, n, threads);
+  MinimumImageCoulomb solver(sim.box(), 0.5, n, threads, kernel);
   Eigen::ArrayX3d force;
   for (auto _ : state) benchmark::DoNotOptimize(solver.ComputeForces(sim.state().position, force));
   const double pairs = 0.5 * n * (n - 1.0);
   state.counters["pairs/s"] =
       benchmark::Counter(pairs, benchmark::Counter::kIsIterationInvariantRate);
+  state.counters["flops/s"] =
+      benchmark::Counter(kFlopsPerPair * pairs, benchmark::Counter::kIsIterationInvariantRate);
 }
+// Third argument: kernel (1 = AVX-512, 2 = portable).
 BENCHMARK(BM_MinimumImageForce)
-    ->ArgsProduct({{100, 1000, 4000}, {1, 2}})
-    ->ArgNames({"N", "threads"})
+    ->ArgsProduct({{100, 1000, 4000}, {1, 2}, {1}})
+    ->Args({1000, 1, 2})
+    ->Args({1000, 2, 2})
+    ->ArgNames({"N", "threads", "kernel"})
     ->Unit(benchmark::kMicrosecond)
     ->UseRealTime();
+
+// FMA peak: 12 independent chains of 512-bit FMAs per thread (enough to cover the latency).
+__attribute__((target("avx512f,fma"))) double FmaChains(long iterations) {
+  __m512d a[12];
+  for (int k = 0; k < 12; ++k) a[k] = _mm512_set1_pd(1.0 + 1e-3 * k);
+  const __m512d m = _mm512_set1_pd(0.999999), c = _mm512_set1_pd(1e-7);
+  for (long i = 0; i < iterations; ++i)
+    for (int k = 0; k < 12; ++k) a[k] = _mm512_fmadd_pd(a[k], m, c);
+  __m512d s = a[0];
+  for (int k = 1; k < 12; ++k) s = _mm512_add_pd(s, a[k]);
+  return _mm512_reduce_add_pd(s);
+}
+
+void BM_FmaPeak(benchmark::State& state) {
+  if (!MinimumImageCoulomb::CpuHasAvx512()) {
+    state.SkipWithError("no AVX-512 on this CPU");
+    return;
+  }
+  const int threads = static_cast<int>(state.range(0));
+  constexpr long kIterations = 200000;
+  for (auto _ : state) {
+    double sum = 0.0;
+#pragma omp parallel for num_threads(threads) reduction(+ : sum)
+    for (int t = 0; t < threads; ++t) sum += FmaChains(kIterations);
+    benchmark::DoNotOptimize(sum);
+  }
+  state.counters["flops/s"] = benchmark::Counter(2.0 * 8 * 12 * kIterations * threads,
+                                                 benchmark::Counter::kIsIterationInvariantRate);
+}
+BENCHMARK(BM_FmaPeak)->Arg(1)->Arg(2)->ArgName("threads")->UseRealTime();
 
 void BM_HybridStep(benchmark::State& state) {
   const int n = static_cast<int>(state.range(0));
