@@ -33,6 +33,7 @@ add_library(granq_server_lib STATIC
   service/auth.cc
   service/fair_queue.cc
   service/job_manager.cc
+  service/metrics.cc
   service/simulation_service.cc
   service/store_writer.cc
   service/telemetry_hub.cc
@@ -42,6 +43,19 @@ target_link_libraries(granq_server_lib
   PUBLIC granq_spec granq_store granq_engine granq_proto gRPC::grpc++
   PRIVATE granq_warnings)
 
+# granq_http: metrics, JSON and Server-Sent Events over HTTP (cpp-httplib, a compiled Debian
+# library found through pkg-config; TOOLCHAIN.md).
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(HTTPLIB REQUIRED IMPORTED_TARGET cpp-httplib)
+add_library(granq_http STATIC
+  http/http_server.cc
+)
+target_include_directories(granq_http PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+target_link_libraries(granq_http
+  PUBLIC granq_server_lib PkgConfig::HTTPLIB
+  PRIVATE granq_warnings)
+
 # granqd: the daemon.
 add_executable(granqd daemon/granqd_main.cc)
-target_link_libraries(granqd PRIVATE granq_server_lib gRPC::grpc++_reflection granq_warnings)
+target_link_libraries(granqd PRIVATE granq_server_lib granq_http gRPC::grpc++_reflection
+                      granq_warnings)

@@ -19,6 +19,7 @@
 #include <thread>
 
 #include "granq/io/output_directory.h"
+#include "http/http_server.h"
 #include "service/auth.h"
 #include "service/job_manager.h"
 #include "service/simulation_service.h"
@@ -36,7 +37,9 @@ constexpr char kUsage[] =
     "  --listen    address to serve on (default 127.0.0.1:50051); only loopback addresses\n"
     "              until authentication is configured\n"
     "  --data-dir  where the SQLite job store and run files live (default ./granq-data)\n"
-    "  --workers   runs simulated at once, one core each (default: the number of cores)\n";
+    "  --workers   runs simulated at once, one core each (default: the number of cores)\n"
+    "  --http      [HOST:]PORT for metrics, the JSON/SSE API and the dashboard (default off;\n"
+    "              HOST defaults to 127.0.0.1; other hosts need --tokens, as --listen)\n";
 
 struct Options {
   std::string tokens;
@@ -45,6 +48,7 @@ struct Options {
   std::string listen = "127.0.0.1:50051";
   std::string data_dir = "granq-data";
   int workers = 0;
+  std::string http;  // HOST:PORT, empty = off
 };
 
 bool IsLoopback(const std::string& address) {
@@ -79,13 +83,16 @@ std::optional<Options> Parse(int argc, char** argv) {
       if (arg == "--max-particles") o.max_particles = k;
       if (arg == "--max-steps") o.max_steps = k;
     } else if (arg == "--listen" || arg == "--data-dir" || arg == "--workers" ||
-               arg == "--tokens" || arg == "--tls-cert" || arg == "--tls-key") {
+               arg == "--tokens" || arg == "--tls-cert" || arg == "--tls-key" || arg == "--http") {
       const char* v = value();
       if (v == nullptr) {
         std::fprintf(stderr, "granqd: %s needs a value\n%s", arg.c_str(), kUsage);
         return std::nullopt;
       }
       if (arg == "--listen") o.listen = v;
+      if (arg == "--http")
+        o.http = std::string(v).find(':') == std::string::npos ? std::string("127.0.0.1:") + v
+                                                               : std::string(v);
       if (arg == "--tokens") o.tokens = v;
       if (arg == "--tls-cert") o.tls_cert = v;
       if (arg == "--tls-key") o.tls_key = v;
@@ -110,6 +117,24 @@ std::optional<Options> Parse(int argc, char** argv) {
                  "loopback addresses (127.0.0.1, localhost, [::1])\n",
                  o.listen.c_str());
     return std::nullopt;
+  }
+  if (!o.http.empty()) {
+    const auto colon = o.http.rfind(':');
+    char* end = nullptr;
+    const long port = std::strtol(o.http.c_str() + colon + 1, &end, 10);
+    if (colon == 0 || *end != '\0' || end == o.http.c_str() + colon + 1 || port < 0 ||
+        port > 65535) {
+      std::fprintf(stderr, "granqd: --http = %s: must be PORT or HOST:PORT, PORT in [0, 65535]\n",
+                   o.http.c_str());
+      return std::nullopt;
+    }
+    if (!IsLoopback(o.http) && o.tokens.empty()) {
+      std::fprintf(stderr,
+                   "granqd: refusing HTTP on %s: without --tokens granqd serves only loopback "
+                   "addresses (127.0.0.1, localhost, [::1])\n",
+                   o.http.c_str());
+      return std::nullopt;
+    }
   }
   if (o.tls_cert.empty() != o.tls_key.empty()) {
     std::fprintf(stderr, "granqd: --tls-cert and --tls-key go together\n");
@@ -182,7 +207,23 @@ int main(int argc, char** argv) {
     std::unique_ptr<granq::server::Authenticator> authenticator =
         options->tokens.empty() ? std::make_unique<granq::server::Authenticator>()
                                 : std::make_unique<granq::server::Authenticator>(options->tokens);
-    granq::server::SimulationService service(manager, *authenticator);
+    granq::server::Metrics metrics;
+    manager.store().SetWriteObserver(
+        [&metrics](double seconds) { metrics.ObserveCommit(seconds); });
+    granq::server::SimulationService service(manager, *authenticator, &metrics);
+    std::unique_ptr<granq::server::HttpServer> http;
+    if (!options->http.empty()) {
+      const auto colon = options->http.rfind(':');
+      std::string host = options->http.substr(0, colon);
+      if (host.size() > 2 && host.front() == '[' && host.back() == ']')
+        host = host.substr(1, host.size() - 2);
+      http = std::make_unique<granq::server::HttpServer>(manager, *authenticator, metrics);
+      std::string error;
+      if (!http->Bind(host, std::atoi(options->http.c_str() + colon + 1), &error)) {
+        std::fprintf(stderr, "granqd: %s\n", error.c_str());
+        return 1;
+      }
+    }
 
     grpc::EnableDefaultHealthCheckService(true);
     grpc::reflection::InitProtoReflectionServerBuilderPlugin();
@@ -210,6 +251,11 @@ int main(int argc, char** argv) {
     manager.Start();
     std::fprintf(stderr, "granqd: serving on %s (data dir %s, %d workers)\n",
                  options->listen.c_str(), options->data_dir.c_str(), options->workers);
+    if (http) {
+      http->Start();
+      std::fprintf(stderr, "granqd: HTTP (metrics, API, dashboard) on http://%s:%d/\n",
+                   options->http.substr(0, options->http.rfind(':')).c_str(), http->port());
+    }
 
     int signal_number = 0;
     while (true) {
@@ -223,6 +269,7 @@ int main(int argc, char** argv) {
     std::fprintf(stderr, "granqd: %s, shutting down\n",
                  signal_number == SIGTERM ? "SIGTERM" : "SIGINT");
     server->GetHealthCheckService()->SetServingStatus(false);
+    if (http) http->Stop();
     manager.Shutdown();  // checkpoints and requeues running runs
     server->Shutdown(std::chrono::system_clock::now() + std::chrono::seconds(2));
     std::fprintf(stderr, "granqd: stopped\n");

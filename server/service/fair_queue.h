@@ -22,6 +22,12 @@ class FairQueue {
   // Takes a queued run out (cancelled); false if it was not queued.
   bool Remove(const std::string& owner, const std::string& run_id);
   size_t Count(const std::string& owner) const;
+  // Queued runs per user with any queued.
+  std::map<std::string, size_t> CountsByOwner() const {
+    std::map<std::string, size_t> counts;
+    for (const auto& [owner, runs] : by_owner_) counts[owner] = runs.size();
+    return counts;
+  }
   bool empty() const { return turns_.empty(); }
 
  private:

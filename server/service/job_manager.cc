@@ -58,7 +58,7 @@ Status NotFound(const std::string& run_id) {
 class StoreSink final : public granq::RunSink {
  public:
   StoreSink(JobStore& store, TelemetryHub& hub, Run& run, const granq::SimulationConfig& config,
-            fs::path data_dir, fs::path run_dir, RunControl& control,
+            fs::path data_dir, fs::path run_dir, RunControl& control, RunRates& rates,
             std::chrono::seconds checkpoint_interval)
       : store_(store),
         hub_(hub),
@@ -68,6 +68,7 @@ class StoreSink final : public granq::RunSink {
         data_dir_(std::move(data_dir)),
         run_dir_(std::move(run_dir)),
         control_(control),
+        rates_(rates),
         checkpoint_interval_(checkpoint_interval),
         stored_(store.TelemetryCount(run.id())),
         snapshots_(static_cast<int>(store.ListArtifacts(run.id(), "snapshot").size())) {
@@ -82,6 +83,7 @@ class StoreSink final : public granq::RunSink {
     run_.set_time(sample.time);
     run_.set_temperature(sample.temperature);
     run_.set_progress(granq::RunProgress(config_, sample));
+    UpdateRates(sample);
     // A run resumed from a checkpoint recomputes, bit for bit, samples it stored already.
     if (p.seq() < stored_ + static_cast<int64_t>(batch_.size())) return;
     batch_.push_back(p);
@@ -158,6 +160,25 @@ class StoreSink final : public granq::RunSink {
   }
 
  private:
+  // Steps and collisions per wall-clock second over windows of at least a second.
+  void UpdateRates(const granq::TelemetrySample& sample) {
+    const auto now = std::chrono::steady_clock::now();
+    rates_.step = sample.step;
+    if (!rate_started_) {
+      rate_started_ = true;
+    } else if (const double wall = std::chrono::duration<double>(now - rate_wall_).count();
+               wall >= 1.0) {
+      rates_.steps_per_second = static_cast<double>(sample.step - rate_step_) / wall;
+      rates_.collisions_per_second =
+          static_cast<double>(sample.collisions - rate_collisions_) / wall;
+    } else {
+      return;
+    }
+    rate_wall_ = now;
+    rate_step_ = sample.step;
+    rate_collisions_ = sample.collisions;
+  }
+
   // Queues the pending telemetry batch and the run's progress fields as one write.
   void PostFlush() {
     stored_ += static_cast<int64_t>(batch_.size());
@@ -177,7 +198,11 @@ class StoreSink final : public granq::RunSink {
   const granq::SimulationConfig& config_;
   fs::path data_dir_, run_dir_;
   RunControl& control_;
+  RunRates& rates_;
   std::chrono::seconds checkpoint_interval_;
+  bool rate_started_ = false;
+  std::chrono::steady_clock::time_point rate_wall_;
+  int64_t rate_step_ = 0, rate_collisions_ = 0;
   int64_t stored_;  // samples committed or queued for the writer
   int snapshots_;   // snapshot indices given out
   std::map<int64_t, int> snapshot_index_of_step_;
@@ -456,6 +481,25 @@ Result<std::vector<granq::v1::TelemetrySample>> JobManager::ReadTelemetry(
   return live.samples;
 }
 
+NodeState JobManager::Node() const {
+  NodeState node;
+  const auto counts = store_->CountRunsByState();
+  for (int state = granq::v1::QUEUED; state <= granq::v1::CANCELLED; ++state) {
+    const auto s = static_cast<granq::v1::RunState>(state);
+    if (!granq::v1::RunState_IsValid(state)) continue;
+    const auto it = counts.find(s);
+    node.runs_by_state[granq::v1::RunState_Name(s)] = it == counts.end() ? 0 : it->second;
+  }
+  node.telemetry_subscribers = hub_.subscribers();
+  std::lock_guard lock(mutex_);
+  node.queued_by_user = queue_.CountsByOwner();
+  for (const auto& [id, active] : active_) {
+    node.running.push_back({id, active->owner, active->rates.steps_per_second.load(),
+                            active->rates.collisions_per_second.load(), active->rates.step.load()});
+  }
+  return node;
+}
+
 void JobManager::WorkerLoop() {
   while (true) {
     std::string run_id;
@@ -549,7 +593,7 @@ void JobManager::Execute(Run run) {
     fs::create_directories(run_dir);
     hub_.Open(run.id(), sim->next_seq());
     StoreSink sink(*store_, hub_, run, config, options_.data_dir, run_dir, active->control,
-                   options_.checkpoint_interval);
+                   active->rates, options_.checkpoint_interval);
     const granq::RunOutcome outcome = granq::DriveRun(*sim, sink, &active->control);
     sink.Flush();
     switch (outcome) {

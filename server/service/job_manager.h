@@ -23,11 +23,19 @@
 #include "granq/observe/snapshot.h"
 #include "granq/run_driver.h"
 #include "service/fair_queue.h"
+#include "service/metrics.h"
 #include "service/status.h"
 #include "service/telemetry_hub.h"
 #include "store/job_store.h"
 
 namespace granq::server {
+
+// A running run's progress rates, written by its simulation thread, read by scrapes.
+struct RunRates {
+  std::atomic<double> steps_per_second{0.0};
+  std::atomic<double> collisions_per_second{0.0};
+  std::atomic<int64_t> step{0};
+};
 
 struct ManagerOptions {
   std::filesystem::path data_dir = "granq-data";
@@ -73,6 +81,9 @@ class JobManager {
                                                                 std::chrono::milliseconds wait,
                                                                 bool* finished);
 
+  // Runs by state, queues per user and the running runs' rates, for /metrics.
+  NodeState Node() const;
+
   TelemetryHub& hub() { return hub_; }
   JobStore& store() { return *store_; }
   const std::filesystem::path& data_dir() const { return options_.data_dir; }
@@ -81,6 +92,7 @@ class JobManager {
   struct Active {
     RunControl control;
     std::string owner;
+    RunRates rates;
   };
   void Recover();
   void WorkerLoop();

@@ -17,16 +17,54 @@ Status CheckRunId(const std::string& run_id) {
   return Status::Ok();
 }
 
-// Runs a handler body, turning any escaping exception into INTERNAL.
-template <typename F>
-grpc::Status Guard(F&& body) {
-  try {
-    return body();
-  } catch (const std::exception& e) {
-    return grpc::Status(grpc::StatusCode::INTERNAL, e.what());
-  } catch (...) {
-    return grpc::Status(grpc::StatusCode::INTERNAL, "unknown error");
+const char* CodeName(grpc::StatusCode code) {
+  switch (code) {
+    case grpc::StatusCode::OK:
+      return "OK";
+    case grpc::StatusCode::CANCELLED:
+      return "CANCELLED";
+    case grpc::StatusCode::INVALID_ARGUMENT:
+      return "INVALID_ARGUMENT";
+    case grpc::StatusCode::DEADLINE_EXCEEDED:
+      return "DEADLINE_EXCEEDED";
+    case grpc::StatusCode::NOT_FOUND:
+      return "NOT_FOUND";
+    case grpc::StatusCode::FAILED_PRECONDITION:
+      return "FAILED_PRECONDITION";
+    case grpc::StatusCode::UNAUTHENTICATED:
+      return "UNAUTHENTICATED";
+    case grpc::StatusCode::PERMISSION_DENIED:
+      return "PERMISSION_DENIED";
+    case grpc::StatusCode::RESOURCE_EXHAUSTED:
+      return "RESOURCE_EXHAUSTED";
+    case grpc::StatusCode::UNAVAILABLE:
+      return "UNAVAILABLE";
+    case grpc::StatusCode::INTERNAL:
+      return "INTERNAL";
+    default:
+      return "UNKNOWN";
   }
+}
+
+// Runs a handler body, turning any escaping exception into INTERNAL, and records the call's
+// method, status code and latency.
+template <typename F>
+grpc::Status Guard(Metrics* metrics, const char* method, F&& body) {
+  const auto start = std::chrono::steady_clock::now();
+  grpc::Status status;
+  try {
+    status = body();
+  } catch (const std::exception& e) {
+    status = grpc::Status(grpc::StatusCode::INTERNAL, e.what());
+  } catch (...) {
+    status = grpc::Status(grpc::StatusCode::INTERNAL, "unknown error");
+  }
+  if (metrics != nullptr) {
+    metrics->ObserveRpc(
+        method, CodeName(status.error_code()),
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count());
+  }
+  return status;
 }
 
 }  // namespace
@@ -55,8 +93,9 @@ grpc::Status ToGrpcStatus(const Status& status) {
   return {grpc::StatusCode::INTERNAL, status.message};
 }
 
-SimulationService::SimulationService(JobManager& manager, const Authenticator& authenticator)
-    : manager_(manager), authenticator_(authenticator) {}
+SimulationService::SimulationService(JobManager& manager, const Authenticator& authenticator,
+                                     Metrics* metrics)
+    : manager_(manager), authenticator_(authenticator), metrics_(metrics) {}
 
 Result<Caller> SimulationService::Authenticate(grpc::ServerContext* context) const {
   const auto& metadata = context->client_metadata();
@@ -79,7 +118,7 @@ Status SimulationService::Authorize(const Caller& caller, const std::string& run
 grpc::Status SimulationService::SubmitRun(grpc::ServerContext* context,
                                           const granq::v1::SubmitRunRequest* request,
                                           granq::v1::Run* reply) {
-  return Guard([&] {
+  return Guard(metrics_, "SubmitRun", [&] {
     auto caller = Authenticate(context);
     if (!caller.ok()) return ToGrpcStatus(caller.status);
     if (!request->has_spec()) return ToGrpcStatus({StatusCode::kInvalidArgument, "spec: missing"});
@@ -95,7 +134,7 @@ grpc::Status SimulationService::SubmitRun(grpc::ServerContext* context,
 grpc::Status SimulationService::GetRun(grpc::ServerContext* context,
                                        const granq::v1::GetRunRequest* request,
                                        granq::v1::Run* reply) {
-  return Guard([&] {
+  return Guard(metrics_, "GetRun", [&] {
     auto caller = Authenticate(context);
     if (!caller.ok()) return ToGrpcStatus(caller.status);
     if (Status s = Authorize(caller.value, request->run_id()); !s.ok()) return ToGrpcStatus(s);
@@ -108,7 +147,7 @@ grpc::Status SimulationService::GetRun(grpc::ServerContext* context,
 grpc::Status SimulationService::ListRuns(grpc::ServerContext* context,
                                          const granq::v1::ListRunsRequest* request,
                                          granq::v1::ListRunsResponse* reply) {
-  return Guard([&] {
+  return Guard(metrics_, "ListRuns", [&] {
     auto caller = Authenticate(context);
     if (!caller.ok()) return ToGrpcStatus(caller.status);
     // Users see their own runs; admins everyone's, or one owner's with the filter.
@@ -129,7 +168,7 @@ grpc::Status SimulationService::ListRuns(grpc::ServerContext* context,
 grpc::Status SimulationService::CancelRun(grpc::ServerContext* context,
                                           const granq::v1::CancelRunRequest* request,
                                           granq::v1::Run* reply) {
-  return Guard([&] {
+  return Guard(metrics_, "CancelRun", [&] {
     auto caller = Authenticate(context);
     if (!caller.ok()) return ToGrpcStatus(caller.status);
     if (Status s = Authorize(caller.value, request->run_id()); !s.ok()) return ToGrpcStatus(s);
@@ -142,7 +181,7 @@ grpc::Status SimulationService::CancelRun(grpc::ServerContext* context,
 grpc::Status SimulationService::StreamTelemetry(
     grpc::ServerContext* context, const granq::v1::StreamTelemetryRequest* request,
     grpc::ServerWriter<granq::v1::TelemetrySample>* writer) {
-  return Guard([&] {
+  return Guard(metrics_, "StreamTelemetry", [&] {
     auto caller = Authenticate(context);
     if (!caller.ok()) return ToGrpcStatus(caller.status);
     if (Status s = Authorize(caller.value, request->run_id()); !s.ok()) return ToGrpcStatus(s);
@@ -171,7 +210,7 @@ grpc::Status SimulationService::StreamTelemetry(
 grpc::Status SimulationService::GetRdf(grpc::ServerContext* context,
                                        const granq::v1::GetRdfRequest* request,
                                        granq::v1::RadialDistribution* reply) {
-  return Guard([&] {
+  return Guard(metrics_, "GetRdf", [&] {
     auto caller = Authenticate(context);
     if (!caller.ok()) return ToGrpcStatus(caller.status);
     if (Status s = Authorize(caller.value, request->run_id()); !s.ok()) return ToGrpcStatus(s);
@@ -184,7 +223,7 @@ grpc::Status SimulationService::GetRdf(grpc::ServerContext* context,
 grpc::Status SimulationService::ListSnapshots(grpc::ServerContext* context,
                                               const granq::v1::ListSnapshotsRequest* request,
                                               granq::v1::ListSnapshotsResponse* reply) {
-  return Guard([&] {
+  return Guard(metrics_, "ListSnapshots", [&] {
     auto caller = Authenticate(context);
     if (!caller.ok()) return ToGrpcStatus(caller.status);
     if (Status s = Authorize(caller.value, request->run_id()); !s.ok()) return ToGrpcStatus(s);
@@ -197,7 +236,7 @@ grpc::Status SimulationService::ListSnapshots(grpc::ServerContext* context,
 grpc::Status SimulationService::GetSnapshot(grpc::ServerContext* context,
                                             const granq::v1::GetSnapshotRequest* request,
                                             grpc::ServerWriter<granq::v1::SnapshotChunk>* writer) {
-  return Guard([&] {
+  return Guard(metrics_, "GetSnapshot", [&] {
     auto caller = Authenticate(context);
     if (!caller.ok()) return ToGrpcStatus(caller.status);
     if (Status s = Authorize(caller.value, request->run_id()); !s.ok()) return ToGrpcStatus(s);

@@ -12,6 +12,7 @@
 #include "granq/v1/simulation_service.grpc.pb.h"
 #include "service/auth.h"
 #include "service/job_manager.h"
+#include "service/metrics.h"
 
 namespace granq::server {
 
@@ -19,7 +20,9 @@ grpc::Status ToGrpcStatus(const Status& status);
 
 class SimulationService final : public granq::v1::Simulation::Service {
  public:
-  SimulationService(JobManager& manager, const Authenticator& authenticator);
+  // metrics may be null (no /metrics).
+  SimulationService(JobManager& manager, const Authenticator& authenticator,
+                    Metrics* metrics = nullptr);
 
   grpc::Status SubmitRun(grpc::ServerContext* context, const granq::v1::SubmitRunRequest* request,
                          granq::v1::Run* reply) override;
@@ -54,6 +57,7 @@ class SimulationService final : public granq::v1::Simulation::Service {
 
   JobManager& manager_;
   const Authenticator& authenticator_;
+  Metrics* metrics_;
 };
 
 }  // namespace granq::server

@@ -4,6 +4,7 @@
 
 #include <array>
 #include <charconv>
+#include <chrono>
 #include <limits>
 #include <string_view>
 #include <utility>
@@ -162,6 +163,21 @@ Database OpenMigrated(const std::filesystem::path& path) {
   return db;
 }
 
+// Reports a write's duration to the store's observer when it goes out of scope.
+class WriteTimer {
+ public:
+  explicit WriteTimer(const std::function<void(double)>& observer)
+      : observer_(observer), start_(std::chrono::steady_clock::now()) {}
+  ~WriteTimer() {
+    if (observer_)
+      observer_(std::chrono::duration<double>(std::chrono::steady_clock::now() - start_).count());
+  }
+
+ private:
+  const std::function<void(double)>& observer_;
+  std::chrono::steady_clock::time_point start_;
+};
+
 }  // namespace
 
 struct JobStore::Impl {
@@ -178,6 +194,7 @@ struct JobStore::Impl {
   }
 
   mutable std::mutex mu;
+  std::function<void(double)> write_observer;
   // Declared before the statements, so that they are finalized before the connection closes.
   Database db;
   // Prepared once: the hot calls (a sample batch per telemetry period, stream replays).
@@ -207,6 +224,7 @@ void JobStore::InsertRun(const granq::v1::Run& run) {
   if (run.id().empty()) throw StoreError("InsertRun: the run has no id");
   const std::string bytes = Serialize(run);
   std::lock_guard lock(impl_->mu);
+  WriteTimer timer(impl_->write_observer);
   Statement exists(impl_->db, "SELECT 1 FROM runs WHERE id = ?1");
   exists.Bind(1, run.id());
   if (exists.Step()) throw StoreError("InsertRun: run \"" + run.id() + "\" already exists");
@@ -225,6 +243,7 @@ void JobStore::InsertRun(const granq::v1::Run& run) {
 void JobStore::UpdateRun(const granq::v1::Run& run) {
   const std::string bytes = Serialize(run);
   std::lock_guard lock(impl_->mu);
+  WriteTimer timer(impl_->write_observer);
   Statement update(impl_->db, "UPDATE runs SET owner = ?2, state = ?3, run = ?4 WHERE id = ?1");
   update.Bind(1, run.id());
   update.Bind(2, run.owner());
@@ -292,6 +311,7 @@ void JobStore::AppendTelemetry(const std::string& run_id,
   for (const auto& sample : samples) bytes.push_back(Serialize(sample));
 
   std::lock_guard lock(impl_->mu);
+  WriteTimer timer(impl_->write_observer);
   Transaction transaction(impl_->db);
   const int64_t count = impl_->TelemetryCountLocked(run_id);
   Statement& insert = impl_->insert_telemetry;
@@ -336,6 +356,7 @@ int64_t JobStore::TelemetryCount(const std::string& run_id) const {
 
 void JobStore::TruncateTelemetry(const std::string& run_id, int64_t from_seq) {
   std::lock_guard lock(impl_->mu);
+  WriteTimer timer(impl_->write_observer);
   Statement erase(impl_->db, "DELETE FROM telemetry WHERE run_id = ?1 AND seq >= ?2");
   erase.Bind(1, run_id);
   erase.Bind(2, from_seq);
@@ -345,6 +366,7 @@ void JobStore::TruncateTelemetry(const std::string& run_id, int64_t from_seq) {
 void JobStore::PutRdf(const std::string& run_id, const granq::v1::RadialDistribution& rdf) {
   const std::string bytes = Serialize(rdf);
   std::lock_guard lock(impl_->mu);
+  WriteTimer timer(impl_->write_observer);
   Statement upsert(impl_->db,
                    "INSERT INTO rdf (run_id, frame) VALUES (?1, ?2) "
                    "ON CONFLICT (run_id) DO UPDATE SET frame = excluded.frame");
@@ -363,6 +385,7 @@ std::optional<granq::v1::RadialDistribution> JobStore::GetRdf(const std::string&
 
 void JobStore::PutArtifact(const Artifact& artifact) {
   std::lock_guard lock(impl_->mu);
+  WriteTimer timer(impl_->write_observer);
   Statement upsert(impl_->db,
                    "INSERT INTO artifacts (run_id, kind, idx, step, time, particles, path, bytes, "
                    "sha256) VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9) "
@@ -418,6 +441,20 @@ std::string Sha256Hex(std::string_view data) {
     hex.push_back(kHex[digest[i] & 0xf]);
   }
   return hex;
+}
+
+std::map<granq::v1::RunState, int64_t> JobStore::CountRunsByState() const {
+  std::lock_guard lock(impl_->mu);
+  Statement select(impl_->db, "SELECT state, COUNT(*) FROM runs GROUP BY state");
+  std::map<granq::v1::RunState, int64_t> counts;
+  while (select.Step())
+    counts[static_cast<granq::v1::RunState>(select.ColumnInt(0))] = select.ColumnInt64(1);
+  return counts;
+}
+
+void JobStore::SetWriteObserver(std::function<void(double)> observer) {
+  std::lock_guard lock(impl_->mu);
+  impl_->write_observer = std::move(observer);
 }
 
 }  // namespace granq::server

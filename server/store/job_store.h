@@ -7,6 +7,8 @@
 
 #include <cstdint>
 #include <filesystem>
+#include <functional>
+#include <map>
 #include <memory>
 #include <mutex>
 #include <optional>
@@ -28,20 +30,20 @@ class StoreError : public std::runtime_error {
 struct Artifact {
   std::string run_id;
   std::string kind;
-  int index = 0;           // 0, 1, 2, ... per run and kind
+  int index = 0;  // 0, 1, 2, ... per run and kind
   int64_t step = 0;
   double time = 0.0;
   int64_t particles = 0;
-  std::string path;        // relative to the data dir, chosen by the daemon
+  std::string path;  // relative to the data dir, chosen by the daemon
   int64_t bytes = 0;
-  std::string sha256;      // lower-case hex of the file contents
+  std::string sha256;  // lower-case hex of the file contents
 };
 
 struct ListQuery {
-  std::optional<std::string> owner;  // nullopt = every owner
+  std::optional<std::string> owner;                              // nullopt = every owner
   granq::v1::RunState state = granq::v1::RUN_STATE_UNSPECIFIED;  // UNSPECIFIED = all
   int page_size = 50;
-  std::string page_token;            // opaque, from the previous page
+  std::string page_token;  // opaque, from the previous page
 };
 
 class JobStore {
@@ -66,8 +68,8 @@ class JobStore {
   // Telemetry: seq must continue exactly where the stored samples end (StoreError otherwise).
   void AppendTelemetry(const std::string& run_id,
                        std::span<const granq::v1::TelemetrySample> samples);
-  std::vector<granq::v1::TelemetrySample> ReadTelemetry(const std::string& run_id,
-                                                        int64_t from_seq, int limit) const;
+  std::vector<granq::v1::TelemetrySample> ReadTelemetry(const std::string& run_id, int64_t from_seq,
+                                                        int limit) const;
   int64_t TelemetryCount(const std::string& run_id) const;
   // Drops samples with seq >= from_seq (a run resumed from an older checkpoint recomputes them).
   void TruncateTelemetry(const std::string& run_id, int64_t from_seq);
@@ -79,6 +81,13 @@ class JobStore {
   void PutArtifact(const Artifact& artifact);
   std::vector<Artifact> ListArtifacts(const std::string& run_id, const std::string& kind) const;
   std::optional<Artifact> LatestArtifact(const std::string& run_id, const std::string& kind) const;
+
+  // Number of runs in each state that has any.
+  std::map<granq::v1::RunState, int64_t> CountRunsByState() const;
+
+  // Called with the duration in seconds of every write (each one transaction, an fsync under
+  // synchronous=FULL), lock wait excluded. Set once, before the store is shared.
+  void SetWriteObserver(std::function<void(double)> observer);
 
  private:
   struct Impl;

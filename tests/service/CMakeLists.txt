@@ -30,3 +30,11 @@ add_library(granq_test_protos STATIC ${TEST_PROTO_SOURCES})
 target_link_libraries(granq_test_protos PUBLIC protobuf::libprotobuf gRPC::grpc++)
 target_include_directories(granq_test_protos PUBLIC ${TEST_PROTO_OUT})
 target_link_libraries(service_test PRIVATE granq_test_protos)
+
+# granqd's HTTP side (metrics, JSON, SSE) through a real daemon, with cpp-httplib's client.
+add_executable(http_test http_test.cc)
+target_link_libraries(http_test PRIVATE granq_http granq_spec granq_engine granq_proto
+                      gRPC::grpc++ granq_warnings GTest::gtest_main)
+target_compile_definitions(http_test PRIVATE GRANQD_BINARY="$<TARGET_FILE:granqd>")
+add_dependencies(http_test granqd)
+gtest_discover_tests(http_test PROPERTIES TIMEOUT 300)

@@ -1,0 +1,313 @@
+#include "http/http_server.h"
+
+#include <google/protobuf/util/json_util.h>
+#include <httplib.h>
+
+#include <chrono>
+#include <cstdlib>
+#include <optional>
+
+namespace granq::server {
+namespace {
+
+int HttpStatus(StatusCode code) {
+  switch (code) {
+    case StatusCode::kOk:
+      return 200;
+    case StatusCode::kInvalidArgument:
+      return 400;
+    case StatusCode::kUnauthenticated:
+      return 401;
+    case StatusCode::kPermissionDenied:
+      return 403;
+    case StatusCode::kNotFound:
+      return 404;
+    case StatusCode::kFailedPrecondition:
+      return 409;
+    case StatusCode::kResourceExhausted:
+      return 429;
+    case StatusCode::kUnavailable:
+      return 503;
+    case StatusCode::kInternal:
+      break;
+  }
+  return 500;
+}
+
+const char* CodeName(StatusCode code) {
+  switch (code) {
+    case StatusCode::kOk:
+      return "OK";
+    case StatusCode::kInvalidArgument:
+      return "INVALID_ARGUMENT";
+    case StatusCode::kUnauthenticated:
+      return "UNAUTHENTICATED";
+    case StatusCode::kPermissionDenied:
+      return "PERMISSION_DENIED";
+    case StatusCode::kNotFound:
+      return "NOT_FOUND";
+    case StatusCode::kFailedPrecondition:
+      return "FAILED_PRECONDITION";
+    case StatusCode::kResourceExhausted:
+      return "RESOURCE_EXHAUSTED";
+    case StatusCode::kUnavailable:
+      return "UNAVAILABLE";
+    case StatusCode::kInternal:
+      break;
+  }
+  return "INTERNAL";
+}
+
+std::string JsonString(const std::string& text) {
+  std::string out = "\"";
+  for (unsigned char c : text) {
+    if (c == '"' || c == '\\') {
+      out += '\\';
+      out += static_cast<char>(c);
+    } else if (c < 0x20) {
+      char buffer[8];
+      std::snprintf(buffer, sizeof buffer, "\\u%04x", c);
+      out += buffer;
+    } else {
+      out += static_cast<char>(c);
+    }
+  }
+  return out + "\"";
+}
+
+void SendError(httplib::Response& res, const Status& status) {
+  res.status = HttpStatus(status.code);
+  res.set_content("{\"code\": " + JsonString(CodeName(status.code)) +
+                      ", \"error\": " + JsonString(status.message) + "}\n",
+                  "application/json");
+}
+
+std::string ToJson(const google::protobuf::Message& message) {
+  std::string json;
+  google::protobuf::util::JsonPrintOptions options;
+  options.always_print_primitive_fields = true;
+  const auto status = google::protobuf::util::MessageToJsonString(message, &json, options);
+  if (!status.ok()) return "{}";
+  return json;
+}
+
+void SendJson(httplib::Response& res, const google::protobuf::Message& message) {
+  res.set_content(ToJson(message) + "\n", "application/json");
+}
+
+// A run as the JSON views show it: inline initial arrays (up to 3 x 10^7 numbers) left out.
+granq::v1::Run ForView(granq::v1::Run run) {
+  auto* initial = run.mutable_spec()->mutable_initial();
+  initial->clear_positions();
+  initial->clear_velocities();
+  initial->clear_angular_velocities();
+  return run;
+}
+
+// A non-negative integer parameter; nullopt (and an error) if malformed.
+std::optional<int64_t> ParseCount(const std::string& text, const char* field, Status* error) {
+  char* end = nullptr;
+  errno = 0;
+  const long long value = std::strtoll(text.c_str(), &end, 10);
+  if (text.empty() || *end != '\0' || errno != 0 || value < 0) {
+    *error = {StatusCode::kInvalidArgument,
+              std::string(field) + " = \"" + text + "\": must be an integer >= 0"};
+    return std::nullopt;
+  }
+  return value;
+}
+
+}  // namespace
+
+HttpServer::HttpServer(JobManager& manager, const Authenticator& authenticator, Metrics& metrics)
+    : manager_(manager),
+      authenticator_(authenticator),
+      metrics_(metrics),
+      server_(std::make_unique<httplib::Server>()) {
+  // Each open event stream holds a worker: room for many dashboards.
+  server_->new_task_queue = [] { return new httplib::ThreadPool(64); };
+  server_->set_read_timeout(10, 0);
+  server_->set_write_timeout(10, 0);
+  server_->set_payload_max_length(1 << 16);  // GET only: no large bodies
+  Routes();
+}
+
+HttpServer::~HttpServer() { Stop(); }
+
+bool HttpServer::Bind(const std::string& host, int port, std::string* error) {
+  port_ =
+      port == 0 ? server_->bind_to_any_port(host) : (server_->bind_to_port(host, port) ? port : -1);
+  if (port_ <= 0) {
+    *error = "cannot bind HTTP to " + host + ":" + std::to_string(port);
+    return false;
+  }
+  return true;
+}
+
+void HttpServer::Start() {
+  thread_ = std::thread([this] { server_->listen_after_bind(); });
+}
+
+void HttpServer::Stop() {
+  stopping_ = true;
+  server_->stop();
+  if (thread_.joinable()) thread_.join();
+}
+
+void HttpServer::Routes() {
+  // The caller of a request, or an error response already set.
+  auto caller_of = [this](const httplib::Request& req,
+                          httplib::Response& res) -> std::optional<Caller> {
+    auto caller = authenticator_.Authenticate(req.get_header_value("Authorization"));
+    if (!caller.ok()) {
+      SendError(res, caller.status);
+      return std::nullopt;
+    }
+    return caller.value;
+  };
+  // The run, when the caller may read it; else an error response.
+  auto run_for = [this](const Caller& caller, const std::string& run_id,
+                        httplib::Response& res) -> std::optional<granq::v1::Run> {
+    auto run = manager_.Get(run_id);
+    if (!run.ok()) {
+      SendError(res, run.status);
+      return std::nullopt;
+    }
+    if (!MayAccess(caller, run.value.owner())) {
+      SendError(res, {StatusCode::kPermissionDenied, "run " + run_id + " belongs to another user"});
+      return std::nullopt;
+    }
+    return std::move(run.value);
+  };
+
+  server_->Get("/metrics", [this, caller_of](const httplib::Request& req, httplib::Response& res) {
+    auto caller = caller_of(req, res);
+    if (!caller) return;
+    if (authenticator_.enabled() && !caller->admin) {
+      return SendError(res, {StatusCode::kPermissionDenied, "/metrics: admins only"});
+    }
+    res.set_content(metrics_.Render(manager_.Node()), "text/plain; version=0.0.4; charset=utf-8");
+  });
+
+  server_->Get("/api/runs", [this, caller_of](const httplib::Request& req, httplib::Response& res) {
+    auto caller = caller_of(req, res);
+    if (!caller) return;
+    granq::v1::ListRunsRequest request;
+    Status error = Status::Ok();
+    if (req.has_param("state")) {
+      granq::v1::RunState state;
+      if (!granq::v1::RunState_Parse(req.get_param_value("state"), &state)) {
+        return SendError(res, {StatusCode::kInvalidArgument,
+                               "state = \"" + req.get_param_value("state") +
+                                   "\": must be QUEUED, RUNNING, SUCCEEDED, FAILED or CANCELLED"});
+      }
+      request.set_state(state);
+    }
+    if (req.has_param("pageSize")) {
+      auto size = ParseCount(req.get_param_value("pageSize"), "pageSize", &error);
+      if (!size) return SendError(res, error);
+      if (*size < 1 || *size > 1000) {
+        return SendError(res, {StatusCode::kInvalidArgument, "pageSize: must be in [1, 1000]"});
+      }
+      request.set_page_size(static_cast<int32_t>(*size));
+    }
+    if (req.has_param("pageToken")) request.set_page_token(req.get_param_value("pageToken"));
+    std::optional<std::string> owner = caller->user;
+    const std::string wanted = req.get_param_value("owner");
+    if (caller->admin) {
+      owner = wanted.empty() ? std::nullopt : std::optional<std::string>(wanted);
+    } else if (!wanted.empty() && wanted != caller->user) {
+      return SendError(
+          res, {StatusCode::kPermissionDenied, "owner: only admins list other users' runs"});
+    }
+    auto result = manager_.List(request, owner);
+    if (!result.ok()) return SendError(res, result.status);
+    for (auto& run : *result.value.mutable_runs()) run = ForView(std::move(run));
+    SendJson(res, result.value);
+  });
+
+  server_->Get(R"(/api/runs/([A-Za-z0-9_-]{1,64}))",
+               [caller_of, run_for](const httplib::Request& req, httplib::Response& res) {
+                 auto caller = caller_of(req, res);
+                 if (!caller) return;
+                 auto run = run_for(*caller, req.matches[1], res);
+                 if (run) SendJson(res, ForView(std::move(*run)));
+               });
+
+  server_->Get(R"(/api/runs/([A-Za-z0-9_-]{1,64})/rdf)",
+               [this, caller_of, run_for](const httplib::Request& req, httplib::Response& res) {
+                 auto caller = caller_of(req, res);
+                 if (!caller) return;
+                 if (!run_for(*caller, req.matches[1], res)) return;
+                 auto rdf = manager_.GetRdf(req.matches[1]);
+                 if (!rdf.ok()) return SendError(res, rdf.status);
+                 SendJson(res, rdf.value);
+               });
+
+  server_->Get(R"(/api/runs/([A-Za-z0-9_-]{1,64})/telemetry)", [this, caller_of, run_for](
+                                                                   const httplib::Request& req,
+                                                                   httplib::Response& res) {
+    auto caller = caller_of(req, res);
+    if (!caller) return;
+    const std::string run_id = req.matches[1];
+    if (!run_for(*caller, run_id, res)) return;
+    Status error = Status::Ok();
+    int64_t from = 0;
+    if (req.has_header("Last-Event-ID")) {
+      auto last = ParseCount(req.get_header_value("Last-Event-ID"), "Last-Event-ID", &error);
+      if (!last) return SendError(res, error);
+      from = *last + 1;
+    } else if (req.has_param("from")) {
+      auto first = ParseCount(req.get_param_value("from"), "from", &error);
+      if (!first) return SendError(res, error);
+      from = *first;
+    }
+    res.set_header("Cache-Control", "no-cache");
+    res.set_header("X-Accel-Buffering", "no");
+    res.set_chunked_content_provider(
+        "text/event-stream", [this, run_id, next = from](size_t, httplib::DataSink& sink) mutable {
+          manager_.hub().AddSubscriber(1);
+          struct Leave {
+            TelemetryHub& hub;
+            ~Leave() { hub.AddSubscriber(-1); }
+          } leave{manager_.hub()};
+          auto last_write = std::chrono::steady_clock::now();
+          auto write = [&](const std::string& text) {
+            last_write = std::chrono::steady_clock::now();
+            return sink.is_writable() && sink.write(text.data(), text.size());
+          };
+          if (!write("retry: 2000\n\n")) return false;
+          while (!stopping_) {
+            bool finished = false;
+            auto batch = manager_.ReadTelemetry(run_id, next, 256, std::chrono::milliseconds(250),
+                                                &finished);
+            if (!batch.ok()) return false;
+            for (const auto& sample : batch.value) {
+              if (sample.seq() != next) continue;  // never a duplicate, never out of order
+              if (!write("id: " + std::to_string(sample.seq()) +
+                         "\nevent: sample\ndata: " + ToJson(sample) + "\n\n")) {
+                return false;
+              }
+              ++next;
+            }
+            if (finished) {
+              auto run = manager_.Get(run_id);
+              const std::string state =
+                  run.ok() ? granq::v1::RunState_Name(run.value.state()) : "UNKNOWN";
+              write("event: end\ndata: {\"state\": \"" + state +
+                    "\", \"samples\": " + std::to_string(next) + "}\n\n");
+              sink.done();
+              return true;
+            }
+            // A comment line now and then keeps proxies and idle timeouts from closing us.
+            if (std::chrono::steady_clock::now() - last_write > std::chrono::seconds(5) &&
+                !write(": keep-alive\n\n")) {
+              return false;
+            }
+          }
+          return false;
+        });
+  });
+}
+
+}  // namespace granq::server

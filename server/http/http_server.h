@@ -1,0 +1,59 @@
+// The HTTP side of granqd (issue 7), on cpp-httplib: Prometheus metrics, a JSON view of runs and
+// a Server-Sent Events feed of a run's telemetry. It reads the same JobManager (store and
+// TelemetryHub) as the gRPC service and checks the same bearer tokens
+// ("Authorization: Bearer TOKEN"); without a tokens file every caller is the local user, and
+// granqd then serves HTTP on loopback only, as gRPC.
+//
+//   GET /metrics                      text format 0.0.4 (admins only when tokens are on)
+//   GET /api/runs[?state=&owner=&pageSize=&pageToken=]   ListRunsResponse as JSON
+//   GET /api/runs/ID                  Run as JSON
+//   GET /api/runs/ID/rdf              RadialDistribution as JSON (GetRdf)
+//   GET /api/runs/ID/telemetry[?from=SEQ]   text/event-stream: one event per sample,
+//        "id: SEQ", "event: sample", "data: TelemetrySample JSON"; a reconnecting client sends
+//        Last-Event-ID and gets the samples after it, none twice, none missing; once the run
+//        has ended and every sample was sent, "event: end" with the run's state.
+// JSON is protobuf's canonical mapping (lowerCamel names; 64-bit integers as strings).
+// Errors: {"code": "...", "error": "..."} with 400, 401, 403, 404, 500 or 503.
+#pragma once
+
+#include <atomic>
+#include <memory>
+#include <string>
+#include <thread>
+
+#include "service/auth.h"
+#include "service/job_manager.h"
+#include "service/metrics.h"
+
+namespace httplib {
+class Server;
+}
+
+namespace granq::server {
+
+class HttpServer {
+ public:
+  HttpServer(JobManager& manager, const Authenticator& authenticator, Metrics& metrics);
+  ~HttpServer();  // Stop()
+
+  // Binds host:port (port 0 = any free port); false with a message if it cannot.
+  bool Bind(const std::string& host, int port, std::string* error);
+  // Serves on a background thread until Stop().
+  void Start();
+  // Ends open event streams and stops serving.
+  void Stop();
+  int port() const { return port_; }
+
+ private:
+  void Routes();
+
+  JobManager& manager_;
+  const Authenticator& authenticator_;
+  Metrics& metrics_;
+  std::unique_ptr<httplib::Server> server_;
+  std::thread thread_;
+  std::atomic<bool> stopping_{false};
+  int port_ = 0;
+};
+
+}  // namespace granq::server
