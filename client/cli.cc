@@ -7,20 +7,24 @@
 
 #include <algorithm>
 #include <cinttypes>
+#include <cmath>
 #include <cstdio>
 #include <cstdlib>
 #include <fstream>
 #include <iterator>
 #include <map>
 #include <memory>
+#include <numbers>
 #include <optional>
 #include <string>
+#include <vector>
 
 #include "granq/io/output_directory.h"
 #include "granq/observe/radial_distribution.h"
 #include "granq/observe/snapshot.h"
 #include "granq/observe/telemetry.h"
 #include "granq/run_driver.h"
+#include "granq/simulation.h"
 #include "granq/v1/simulation_service.grpc.pb.h"
 #include "service/proto_convert.h"
 #include "spec/convert.h"
@@ -42,6 +46,8 @@ constexpr char kUsage[] = R"(usage: granq [--server HOST:PORT] [--json] VERB ...
   telemetry RUN --csv FILE       every telemetry sample as CSV
   rdf RUN [--csv FILE]           the run's g(r) (to stdout without --csv)
   snapshot RUN [--index K] --xyz FILE   a snapshot as extended XYZ (default: the latest)
+  plot RUN --out FILE.png|FILE.svg     T(t) on log axes with Haff's law, the collision rate
+                                 against Enskog's, and g(r), drawn by gnuplot
 global: --server (env GRANQ_SERVER, default 127.0.0.1:50051), --token (env GRANQ_TOKEN),
         --tls-ca FILE (env GRANQ_TLS_CA: connect with TLS, trusting this CA), --json
 )";
@@ -230,6 +236,149 @@ int CannotWrite(const std::string& path) {
   return 1;
 }
 
+int Usage(const char* problem);
+
+// The run and its stored telemetry: the whole stream of a run that has ended, otherwise the
+// samples stored so far (without following the run).
+grpc::Status StoredTelemetry(Context& c, const std::string& run_id, Run* run,
+                             std::vector<granq::v1::TelemetrySample>* samples) {
+  grpc::ClientContext ctx;
+  c.Prepare(ctx);
+  granq::v1::GetRunRequest get;
+  get.set_run_id(run_id);
+  if (auto s = c.stub->GetRun(&ctx, get, run); !s.ok()) return s;
+  const bool ended = run->state() == granq::v1::SUCCEEDED || run->state() == granq::v1::FAILED ||
+                     run->state() == granq::v1::CANCELLED;
+  const int64_t available = run->telemetry_samples();
+  if (!ended && available == 0) return grpc::Status::OK;
+  grpc::ClientContext stream_ctx;
+  c.Prepare(stream_ctx);
+  granq::v1::StreamTelemetryRequest request;
+  request.set_run_id(run_id);
+  auto reader = c.stub->StreamTelemetry(&stream_ctx, request);
+  granq::v1::TelemetrySample sample;
+  while ((ended || static_cast<int64_t>(samples->size()) < available) && reader->Read(&sample))
+    samples->push_back(sample);
+  if (!ended) stream_ctx.TryCancel();
+  const auto status = reader->Finish();
+  if (!status.ok() && status.error_code() != grpc::StatusCode::CANCELLED) return status;
+  return grpc::Status::OK;
+}
+
+// A string as a gnuplot single-quoted literal.
+std::string GnuplotQuoted(const std::string& text) {
+  std::string out = "'";
+  for (char ch : text) out += ch == '\'' ? std::string("''") : std::string(1, ch);
+  return out + "'";
+}
+
+// granq plot: three panels by gnuplot (pngcairo or svg): T(t) on log-log axes with Haff's law
+// for the run's parameters, T(t) = T0 / (1 + t/t0)^2 with 1/t0 = (1 - e^2) omega_E(T0) / 6
+// (BRIEF.md section 4; the neutral gas's law, the reference for a charged one); the collision
+// rate and omega / omega_Enskog; and g(r) (eqs. 3.14-3.15) when the run has one.
+int Plot(Context& c, const std::string& run_id, const std::string& out) {
+  const auto dot = out.rfind('.');
+  const std::string ext = dot == std::string::npos ? "" : out.substr(dot);
+  std::string terminal;
+  if (ext == ".png") {
+    terminal = "pngcairo size 1400,1000 enhanced font 'Sans,11'";
+  } else if (ext == ".svg") {
+    terminal = "svg size 1400,1000 enhanced font 'Sans,11' background '#ffffff'";
+  } else {
+    return Usage("plot: --out must end in .png or .svg");
+  }
+  Run run;
+  std::vector<granq::v1::TelemetrySample> samples;
+  if (auto s = StoredTelemetry(c, run_id, &run, &samples); !s.ok()) return Fail(s, c.server);
+  if (samples.size() < 2) {
+    std::fprintf(stderr, "granq: run %s has %zu telemetry samples; nothing to plot yet\n",
+                 run_id.c_str(), samples.size());
+    return 4;
+  }
+  granq::v1::RadialDistribution rdf;
+  {
+    grpc::ClientContext ctx;
+    c.Prepare(ctx);
+    granq::v1::GetRdfRequest request;
+    request.set_run_id(run_id);
+    if (!c.stub->GetRdf(&ctx, request, &rdf).ok()) rdf.Clear();  // no g(r) (yet): no panel
+  }
+  const granq::SimulationConfig config = granq::spec::ToSimulationConfig(run.spec());
+  const double length = granq::BoxLength(config);
+  const double n = config.particles / (length * length * length);
+  const double nu = n * std::numbers::pi * std::pow(config.diameter, 3) / 6.0;
+  const double t0 = samples.front().temperature(), e = config.restitution;
+  const double inv_t0 =
+      (1 - e * e) * granq::EnskogFrequency(config.diameter, n, nu, t0, config.mass) / 6.0;
+
+  std::string script = "set terminal " + terminal + "\nset output " + GnuplotQuoted(out) + "\n";
+  script += "$T << EOD\n";
+  char line[256];
+  for (const auto& s : samples) {
+    const double haff = t0 / std::pow(1 + s.time() * inv_t0, 2);
+    std::snprintf(line, sizeof line, "%.10g %.10g %.10g %.10g %.10g %.10g\n", s.time(),
+                  s.temperature(), haff, s.collision_rate(), s.enskog_ratio(), s.coupling());
+    script += line;
+  }
+  script += "EOD\n";
+  const bool has_rdf = rdf.g_size() > 0;
+  if (has_rdf) {
+    script += "$G << EOD\n";
+    for (int k = 0; k < rdf.g_size(); ++k) {
+      std::snprintf(line, sizeof line, "%.10g %.10g\n", rdf.r(k) / config.diameter, rdf.g(k));
+      script += line;
+    }
+    script += "EOD\n";
+  }
+  std::snprintf(line, sizeof line,
+                "N = %lld, {/Symbol n} = %.3g, e_n = %.3g, q = %.3g, T_0 = %.3g, %s",
+                static_cast<long long>(config.particles), nu, e, config.charge, t0,
+                granq::v1::RunState_Name(run.state()).c_str());
+  script += "set multiplot layout 2,2 title " + GnuplotQuoted("run " + run_id + ": " + line) +
+            "\nset grid\nset key top right\n";
+  // T(t): log-log (t > 0 only), Haff's law dashed. The rates start at the first window (t > 0).
+  script +=
+      "set logscale xy\nset xlabel 't'\nset ylabel 'granular temperature T'\n"
+      "set title 'T(t) and Haff''s law'\nset key bottom left\n"
+      "plot $T using ($1 > 0 ? $1 : 1/0):2 with linespoints pt 7 ps 0.4 lw 2 title 'T(t)', "
+      "$T using ($1 > 0 ? $1 : 1/0):3 with lines dt 2 lw 2 title "
+      "'Haff: T_0 / (1 + t/t_0)^2 (neutral gas)'\n"
+      "unset logscale\nset key top right\n";
+  script +=
+      "set title 'collision rate'\nset ylabel 'collisions per particle and time'\n"
+      "plot $T using ($1 > 0 ? $1 : 1/0):4 with lines lw 2 title '{/Symbol w}(t)'\n";
+  script +=
+      "set title 'against Enskog, and coupling'\nset ylabel '{/Symbol w} / {/Symbol w}_E'\n"
+      "set y2label '{/Symbol G}'\nset y2tics\nset ytics nomirror\n"
+      "plot $T using ($1 > 0 ? $1 : 1/0):5 with lines lw 2 title '{/Symbol w} / {/Symbol w}_E', "
+      "$T using 1:6 axes x1y2 with lines lw 2 title '{/Symbol G}(t)'\n"
+      "unset y2tics\nunset y2label\nset ytics mirror\n";
+  if (has_rdf) {
+    std::snprintf(line, sizeof line, "g(r), %d samples up to t = %.4g", rdf.samples(), rdf.time());
+    script += "set title " + GnuplotQuoted(line) +
+              "\nset xlabel 'r / d'\nset ylabel 'g(r)'\n"
+              "plot $G using 1:2 with lines lw 2 title 'g(r)', 1 with lines dt 3 title ''\n";
+  }
+  script += "unset multiplot\n";
+
+  FILE* gnuplot = ::popen("gnuplot 2>&1", "w");
+  if (gnuplot == nullptr) {
+    std::fprintf(stderr, "granq: plot needs gnuplot (Debian package gnuplot-nox)\n");
+    return 1;
+  }
+  std::fwrite(script.data(), 1, script.size(), gnuplot);
+  const int status = ::pclose(gnuplot);
+  if (status != 0) {
+    std::fprintf(stderr,
+                 "granq: gnuplot failed (exit status %d; is gnuplot-nox installed?) writing %s\n",
+                 status, out.c_str());
+    return 1;
+  }
+  std::printf("wrote %s: T(t) with Haff's law, collision rate%s of run %s (%zu samples)\n",
+              out.c_str(), has_rdf ? ", g(r)" : "", run_id.c_str(), samples.size());
+  return 0;
+}
+
 int Usage(const char* problem) {
   std::fprintf(stderr, "granq: %s\n%s", problem, kUsage);
   return 2;
@@ -260,7 +409,7 @@ int RunCli(const std::vector<std::string>& all) {
     } else if (a == "--watch") {
       watch = true;
     } else if (a == "--server" || a == "--token" || a == "--tls-ca" || a == "--state" ||
-               a == "--from" || a == "--csv" || a == "--xyz" || a == "--index") {
+               a == "--from" || a == "--csv" || a == "--xyz" || a == "--index" || a == "--out") {
       if (!take(a.c_str())) return Usage((a + " needs a value").c_str());
     } else if (a.size() > 1 && a[0] == '-') {
       return Usage(("unknown option " + a).c_str());
@@ -380,38 +529,17 @@ int RunCli(const std::vector<std::string>& all) {
     std::ofstream out(flags["--csv"]);
     if (!out) return CannotWrite(flags["--csv"]);
     out << granq::TelemetryCsvHeader() << "\n";
-    grpc::ClientContext ctx;
-    c.Prepare(ctx);
-    // The stored history only: stop at the newest sample instead of following the run.
-    granq::v1::GetRunRequest get;
-    get.set_run_id(*run_id);
     Run run;
-    if (auto s = c.stub->GetRun(&ctx, get, &run); !s.ok()) return Fail(s, c.server);
-    grpc::ClientContext stream_ctx;
-    c.Prepare(stream_ctx);
-    granq::v1::StreamTelemetryRequest request;
-    request.set_run_id(*run_id);
-    // A run that has ended: its whole stream. Otherwise the samples stored so far.
-    const bool ended = run.state() == granq::v1::SUCCEEDED || run.state() == granq::v1::FAILED ||
-                       run.state() == granq::v1::CANCELLED;
-    const int64_t available = run.telemetry_samples();
-    int64_t count = 0;
-    if (ended || available > 0) {
-      auto reader = c.stub->StreamTelemetry(&stream_ctx, request);
-      granq::v1::TelemetrySample s;
-      while ((ended || count < available) && reader->Read(&s)) {
-        out << granq::TelemetryCsvRow(FromProto(s)) << "\n";
-        ++count;
-      }
-      if (!ended) stream_ctx.TryCancel();
-      const auto status = reader->Finish();
-      if (!status.ok() && status.error_code() != grpc::StatusCode::CANCELLED) {
-        return Fail(status, c.server);
-      }
-    }
+    std::vector<granq::v1::TelemetrySample> samples;
+    if (auto s = StoredTelemetry(c, *run_id, &run, &samples); !s.ok()) return Fail(s, c.server);
+    for (const auto& sample : samples) out << granq::TelemetryCsvRow(FromProto(sample)) << "\n";
     if (!out) return CannotWrite(flags["--csv"]);
-    std::printf("wrote %" PRId64 " samples to %s\n", count, flags["--csv"].c_str());
+    std::printf("wrote %zu samples to %s\n", samples.size(), flags["--csv"].c_str());
     return 0;
+  }
+  if (verb == "plot") {
+    if (!flags.count("--out")) return Usage("plot needs --out FILE.png or FILE.svg");
+    return Plot(c, *run_id, flags["--out"]);
   }
   if (verb == "rdf") {
     grpc::ClientContext ctx;

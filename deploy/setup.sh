@@ -25,7 +25,7 @@ PACKAGES=(
   libprotobuf-dev protobuf-compiler
   libgrpc++-dev libgrpc-dev protobuf-compiler-grpc grpc-proto
   libsqlite3-dev sqlite3 libssl-dev openssl
-  libcpp-httplib-dev
+  libcpp-httplib-dev gnuplot-nox
   libgtest-dev libgmock-dev libbenchmark-dev
 )
 missing=()

@@ -265,6 +265,28 @@ TEST_F(Service, CliSubmitWatchRdfSnapshot) {
   EXPECT_EQ(run_cli("show does-not-exist"), 3);
   EXPECT_EQ(run_cli("cancel " + id), 4);
   EXPECT_EQ(run_cli("frobnicate"), 2);
+
+  // granq plot: a PNG of the size asked (IHDR), an SVG with the three panels' titles.
+  ASSERT_EQ(run_cli("plot " + id + " --out " + (dir_ / "plot.png").string()), 0)
+      << granq::ReadFile(dir_ / "cli.txt");
+  const std::string png = granq::ReadFile(dir_ / "plot.png");
+  ASSERT_GT(png.size(), 24u);
+  EXPECT_EQ(png.substr(0, 8), std::string("\x89PNG\r\n\x1a\n", 8));
+  auto be32 = [&](size_t at) {
+    return (static_cast<uint32_t>(static_cast<unsigned char>(png[at])) << 24) |
+           (static_cast<uint32_t>(static_cast<unsigned char>(png[at + 1])) << 16) |
+           (static_cast<uint32_t>(static_cast<unsigned char>(png[at + 2])) << 8) |
+           static_cast<uint32_t>(static_cast<unsigned char>(png[at + 3]));
+  };
+  EXPECT_EQ(be32(16), 1400u);     // width
+  EXPECT_EQ(be32(20), 1000u);     // height
+  EXPECT_GT(png.size(), 20000u);  // curves and text, not an empty canvas
+  ASSERT_EQ(run_cli("plot " + id + " --out " + (dir_ / "plot.svg").string()), 0);
+  const std::string svg = granq::ReadFile(dir_ / "plot.svg");
+  EXPECT_NE(svg.find("<svg"), std::string::npos);
+  for (const char* text : {"Haff", "collision rate", "g(r), 8 samples"})
+    EXPECT_NE(svg.find(text), std::string::npos) << text;
+  EXPECT_EQ(run_cli("plot " + id + " --out " + (dir_ / "plot.jpg").string()), 2);
 }
 
 TEST_F(Service, StalledSubscriberNeitherSlowsTheRunNorMissesSamples) {
