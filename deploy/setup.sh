@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Sets up a fresh Debian 12 machine for granq and builds it; idempotent.
 #   deploy/setup.sh          install missing packages, configure and build into build/
-#   deploy/setup.sh --test   the same, then run the whole test suite with CTest
+#   deploy/setup.sh --test   the same (plus chromium for the dashboard's browser test), then run
+#                            the whole test suite with CTest
 # Environment: BUILD_DIR (default build), BUILD_TYPE (default Release), JOBS (default nproc).
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -28,6 +29,12 @@ PACKAGES=(
   libcpp-httplib-dev
   libgtest-dev libgmock-dev libbenchmark-dev
 )
+# The dashboard's build runs `npm ci` (Node.js >= 18): Debian's nodejs and npm, unless a node and
+# an npm are on PATH already (NodeSource's nodejs, say, which brings its own npm).
+command -v node >/dev/null 2>&1 || PACKAGES+=(nodejs)
+command -v npm >/dev/null 2>&1 || PACKAGES+=(npm)
+# The dashboard's browser test (CTest DashboardBrowser) drives Debian's headless chromium.
+if ((run_tests)); then PACKAGES+=(chromium); fi
 missing=()
 for p in "${PACKAGES[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")

@@ -47,8 +47,51 @@ target_link_libraries(granq_server_lib
 # library found through pkg-config; TOOLCHAIN.md).
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(HTTPLIB REQUIRED IMPORTED_TARGET cpp-httplib)
+# The dashboard (GET / and /assets/...): the page's own files plus uPlot's dist files, which
+# `npm ci` installs from server/http/dashboard/package-lock.json into the build directory (npm's
+# cache makes a rebuild offline); embed_assets.cmake turns them into byte arrays in
+# dashboard_assets.cc, so granqd needs no asset directory at run time.
+find_program(NPM_PROGRAM npm REQUIRED)
+set(DASHBOARD_SRC ${CMAKE_CURRENT_SOURCE_DIR}/http/dashboard)
+set(DASHBOARD_NPM ${CMAKE_CURRENT_BINARY_DIR}/dashboard-npm)
+set(UPLOT_DIST ${DASHBOARD_NPM}/node_modules/uplot/dist)
+add_custom_command(
+  OUTPUT ${UPLOT_DIST}/uPlot.iife.min.js ${UPLOT_DIST}/uPlot.min.css
+  COMMAND ${CMAKE_COMMAND} -E make_directory ${DASHBOARD_NPM}
+  COMMAND ${CMAKE_COMMAND} -E copy ${DASHBOARD_SRC}/package.json ${DASHBOARD_SRC}/package-lock.json
+          ${DASHBOARD_NPM}
+  COMMAND ${NPM_PROGRAM} ci --prefix ${DASHBOARD_NPM} --ignore-scripts --no-audit --no-fund
+          --prefer-offline --loglevel=error
+  # npm keeps the tarball's 1985 mtimes: touch, or Ninja would run npm ci on every build.
+  COMMAND ${CMAKE_COMMAND} -E touch ${UPLOT_DIST}/uPlot.iife.min.js ${UPLOT_DIST}/uPlot.min.css
+  DEPENDS ${DASHBOARD_SRC}/package.json ${DASHBOARD_SRC}/package-lock.json
+  COMMENT "npm ci: the dashboard's plotting library (uPlot)"
+  VERBATIM)
+set(DASHBOARD_ASSETS
+  /=${DASHBOARD_SRC}/index.html
+  /assets/dashboard.js=${DASHBOARD_SRC}/dashboard.js
+  /assets/dashboard.css=${DASHBOARD_SRC}/dashboard.css
+  /assets/favicon.svg=${DASHBOARD_SRC}/favicon.svg
+  /assets/uPlot.iife.min.js=${UPLOT_DIST}/uPlot.iife.min.js
+  /assets/uPlot.min.css=${UPLOT_DIST}/uPlot.min.css
+)
+set(DASHBOARD_FILES)
+foreach(entry IN LISTS DASHBOARD_ASSETS)
+  string(REGEX REPLACE "^[^=]*=" "" file ${entry})
+  list(APPEND DASHBOARD_FILES ${file})
+endforeach()
+string(REPLACE ";" "," DASHBOARD_ASSET_ARG "${DASHBOARD_ASSETS}")
+add_custom_command(
+  OUTPUT ${CMAKE_CURRENT_BINARY_DIR}/dashboard_assets.cc
+  COMMAND ${CMAKE_COMMAND} -DOUTPUT=${CMAKE_CURRENT_BINARY_DIR}/dashboard_assets.cc
+          -DASSETS=${DASHBOARD_ASSET_ARG} -P ${DASHBOARD_SRC}/embed_assets.cmake
+  DEPENDS ${DASHBOARD_FILES} ${DASHBOARD_SRC}/embed_assets.cmake
+  COMMENT "Embedding the dashboard's files into granqd"
+  VERBATIM)
+
 add_library(granq_http STATIC
   http/http_server.cc
+  ${CMAKE_CURRENT_BINARY_DIR}/dashboard_assets.cc
 )
 target_include_directories(granq_http PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(granq_http

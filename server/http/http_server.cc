@@ -7,8 +7,16 @@
 #include <cstdlib>
 #include <optional>
 
+#include "http/dashboard_assets.h"
+
 namespace granq::server {
 namespace {
+
+// The dashboard loads nothing from other origins: its scripts, styles and API calls are all
+// granqd's own (no inline script or style either).
+constexpr char kDashboardPolicy[] =
+    "default-src 'none'; script-src 'self'; style-src 'self'; img-src 'self'; "
+    "connect-src 'self'; base-uri 'none'; form-action 'none'; frame-ancestors 'none'";
 
 int HttpStatus(StatusCode code) {
   switch (code) {
@@ -117,6 +125,22 @@ std::optional<int64_t> ParseCount(const std::string& text, const char* field, St
   return value;
 }
 
+// One embedded dashboard file, revalidated by its ETag (the bytes change only with granqd).
+void ServeAsset(const dashboard::Asset& asset, const httplib::Request& req,
+                httplib::Response& res) {
+  res.set_header("Content-Security-Policy", kDashboardPolicy);
+  res.set_header("X-Content-Type-Options", "nosniff");
+  res.set_header("X-Frame-Options", "DENY");
+  res.set_header("Referrer-Policy", "no-referrer");
+  res.set_header("Cache-Control", "no-cache");
+  res.set_header("ETag", std::string(asset.etag));
+  if (req.get_header_value("If-None-Match") == asset.etag) {
+    res.status = 304;
+    return;
+  }
+  res.set_content(reinterpret_cast<const char*>(asset.data), asset.size, std::string(asset.mime));
+}
+
 }  // namespace
 
 HttpServer::HttpServer(JobManager& manager, const Authenticator& authenticator, Metrics& metrics)
@@ -179,6 +203,19 @@ void HttpServer::Routes() {
     }
     return std::move(run.value);
   };
+
+  // The dashboard: static files, no token needed (its API calls carry one).
+  server_->Get("/", [](const httplib::Request& req, httplib::Response& res) {
+    ServeAsset(*dashboard::FindAsset("/"), req, res);
+  });
+  server_->Get(R"(/assets/[A-Za-z0-9._-]{1,64})",
+               [](const httplib::Request& req, httplib::Response& res) {
+                 const auto* asset = dashboard::FindAsset(req.path);
+                 if (asset == nullptr) {
+                   return SendError(res, {StatusCode::kNotFound, "no such asset: " + req.path});
+                 }
+                 ServeAsset(*asset, req, res);
+               });
 
   server_->Get("/metrics", [this, caller_of](const httplib::Request& req, httplib::Response& res) {
     auto caller = caller_of(req, res);

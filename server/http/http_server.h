@@ -4,6 +4,8 @@
 // ("Authorization: Bearer TOKEN"); without a tokens file every caller is the local user, and
 // granqd then serves HTTP on loopback only, as gRPC.
 //
+//   GET /                             the dashboard (issue 7; static, embedded: dashboard_assets.h)
+//   GET /assets/NAME                  its scripts and styles (CSP: nothing from other origins)
 //   GET /metrics                      text format 0.0.4 (admins only when tokens are on)
 //   GET /api/runs[?state=&owner=&pageSize=&pageToken=]   ListRunsResponse as JSON
 //   GET /api/runs/ID                  Run as JSON

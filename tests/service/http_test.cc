@@ -295,6 +295,50 @@ TEST_F(Http, JsonViewsOfRunsAndRdf) {
   EXPECT_NE(state->body.find("state"), std::string::npos);
 }
 
+TEST_F(Http, DashboardIsEmbeddedWithTypesAndAPolicyAgainstOtherOrigins) {
+  auto d = StartDaemon();
+  auto client = Client();
+  auto page = client.Get("/");
+  ASSERT_TRUE(page);
+  EXPECT_EQ(page->status, 200);
+  EXPECT_EQ(page->get_header_value("Content-Type"), "text/html; charset=utf-8");
+  EXPECT_NE(page->body.find("/assets/dashboard.js"), std::string::npos);
+  const std::string policy = page->get_header_value("Content-Security-Policy");
+  EXPECT_NE(policy.find("default-src 'none'"), std::string::npos) << policy;
+  EXPECT_NE(policy.find("script-src 'self'"), std::string::npos) << policy;
+  EXPECT_NE(policy.find("connect-src 'self'"), std::string::npos) << policy;
+  EXPECT_EQ(policy.find("http"), std::string::npos) << "no other origin: " << policy;
+  EXPECT_EQ(page->get_header_value("X-Content-Type-Options"), "nosniff");
+  // Every asset the page names is served, with its type, and nothing from elsewhere is named.
+  const std::map<std::string, std::string> types = {
+      {"/assets/dashboard.js", "text/javascript; charset=utf-8"},
+      {"/assets/dashboard.css", "text/css; charset=utf-8"},
+      {"/assets/uPlot.iife.min.js", "text/javascript; charset=utf-8"},
+      {"/assets/uPlot.min.css", "text/css; charset=utf-8"},
+      {"/assets/favicon.svg", "image/svg+xml"}};
+  for (const auto& [path, type] : types) {
+    EXPECT_NE(page->body.find(path), std::string::npos) << path;
+    auto asset = client.Get(path);
+    ASSERT_TRUE(asset) << path;
+    EXPECT_EQ(asset->status, 200) << path;
+    EXPECT_EQ(asset->get_header_value("Content-Type"), type) << path;
+    EXPECT_GT(asset->body.size(), 100u) << path;
+    EXPECT_FALSE(asset->get_header_value("Content-Security-Policy").empty()) << path;
+    // Revalidation by ETag.
+    const std::string etag = asset->get_header_value("ETag");
+    ASSERT_FALSE(etag.empty()) << path;
+    auto again = client.Get(path, httplib::Headers{{"If-None-Match", etag}});
+    ASSERT_TRUE(again);
+    EXPECT_EQ(again->status, 304) << path;
+  }
+  EXPECT_EQ(page->body.find("http://"), std::string::npos);
+  EXPECT_EQ(page->body.find("https://"), std::string::npos);
+  EXPECT_NE(client.Get("/assets/uPlot.iife.min.js")->body.find("uPlot"), std::string::npos);
+  auto missing = client.Get("/assets/nothing.js");
+  ASSERT_TRUE(missing);
+  EXPECT_EQ(missing->status, 404);
+}
+
 TEST_F(Http, SameTokensAsGrpcAndRefusedOffLoopbackWithout) {
   const fs::path tokens = dir_ / "tokens";
   std::ofstream(tokens) << "# granq tokens\n";
