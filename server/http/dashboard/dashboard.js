@@ -70,7 +70,7 @@
 
   function emptyData() {
     return {
-      seq: [], time: [], temperature: [], rotational: [], kinetic: [], potential: [], total: [],
+      seq: [], step: [], time: [], temperature: [], rotational: [], kinetic: [], potential: [], total: [],
       rate: [], enskog: [], ratio: [], coupling: [], collisions: [],
       // the log-log T(t) plot: samples with t > 0 only
       logTime: [], logTemperature: [], logRotational: [], logHaff: [],
@@ -160,7 +160,14 @@
   }
 
   // ---- the list of runs ----------------------------------------------------------------------
+  let listTimer = null;
+  function scheduleRuns(delayMs) {
+    if (listTimer) clearTimeout(listTimer);
+    listTimer = setTimeout(refreshRuns, delayMs);
+  }
+
   async function refreshRuns() {
+    listTimer = null;
     try {
       const list = await api('/api/runs?pageSize=50');
       state.runs = list.runs || [];
@@ -172,31 +179,55 @@
       setPill($('server-status'), 'bad', e instanceof ApiError ? 'HTTP ' + e.status : 'offline');
       $('runs-message').textContent = describeError(e);
     } finally {
-      setTimeout(refreshRuns, LIST_PERIOD_MS);
+      if (!listTimer) scheduleRuns(LIST_PERIOD_MS);
     }
+  }
+
+  // Rows are kept per run and updated in place, so a click is never lost to a refresh.
+  const rows = new Map();
+
+  function newRow(id) {
+    const row = element('tr');
+    row.dataset.runId = id;
+    const ident = element('td');
+    ident.append(element('span', 'id', id), element('span', 'name'));
+    const runState = element('td');
+    runState.append(element('span', 'state'));
+    const progress = element('td');
+    const bar = element('progress');
+    bar.max = 1;
+    progress.append(bar, element('span', 'pct'));
+    row.append(ident, runState, progress, element('td', 'temperature'));
+    row.addEventListener('click', () => select(id));
+    return row;
   }
 
   function renderRuns() {
     const body = $('runs').tBodies[0];
-    body.replaceChildren();
-    for (const run of state.runs) {
-      const row = element('tr');
-      row.dataset.runId = run.id;
-      if (run.id === state.selected) row.classList.add('selected');
-      const id = element('td');
-      id.append(element('span', 'id', run.id));
-      if (run.spec && run.spec.name) id.append(element('span', 'name', run.spec.name));
-      const runState = element('td');
-      runState.append(element('span', 'state ' + run.state, run.state));
-      const progress = element('td');
-      const bar = element('progress');
-      bar.max = 1;
-      bar.value = run.progress || 0;
-      progress.append(bar, element('span', 'pct', Math.round(100 * (run.progress || 0)) + ' %'));
-      const temperature = element('td', '', run.telemetrySamples && run.telemetrySamples !== '0' ? fmt(run.temperature, 3) : '–');
-      row.append(id, runState, progress, temperature);
-      row.addEventListener('click', () => select(run.id));
-      body.append(row);
+    const seen = new Set();
+    state.runs.forEach((run, index) => {
+      let row = rows.get(run.id);
+      if (!row) {
+        row = newRow(run.id);
+        rows.set(run.id, row);
+      }
+      seen.add(run.id);
+      row.classList.toggle('selected', run.id === state.selected);
+      row.querySelector('.name').textContent = (run.spec && run.spec.name) || '';
+      const badge = row.querySelector('.state');
+      badge.className = 'state ' + run.state;
+      badge.textContent = run.state;
+      row.querySelector('progress').value = run.progress || 0;
+      row.querySelector('.pct').textContent = Math.round(100 * (run.progress || 0)) + ' %';
+      row.querySelector('.temperature').textContent =
+        run.telemetrySamples && run.telemetrySamples !== '0' ? fmt(run.temperature, 3) : '–';
+      if (body.children[index] !== row) body.insertBefore(row, body.children[index] || null);
+    });
+    for (const [id, row] of rows) {
+      if (!seen.has(id)) {
+        row.remove();
+        rows.delete(id);
+      }
     }
     $('runs-count').textContent = state.runs.length ? '(' + state.runs.length + ')' : '';
   }
@@ -230,7 +261,14 @@
     $('run-title').textContent = 'Run ' + run.id + (run.spec.name ? ' · ' + run.spec.name : '');
     const facts = $('run-facts');
     facts.replaceChildren();
-    fact(facts, 'state', run.state + (run.state === 'RUNNING' ? ' ' + Math.round(100 * run.progress) + ' %' : ''));
+    // The latest sample is newer than the Run (polled every 2 s).
+    const d = state.data;
+    const n = d.seq.length;
+    const latest = n ? { time: d.time[n - 1], temperature: d.temperature[n - 1] } : run;
+    let progress = run.progress || 0;
+    const stopTime = run.spec.stop && run.spec.stop.time;
+    if (n && stopTime) progress = Math.max(progress, Math.min(1, latest.time / stopTime));
+    fact(facts, 'state', run.state + (run.state === 'RUNNING' ? ' ' + Math.round(100 * progress) + ' %' : ''));
     fact(facts, 'N', String(gas.N));
     fact(facts, 'ν', fmt(gas.nu, 3));
     fact(facts, 'L', fmt(gas.L, 4) + ' d');
@@ -240,12 +278,12 @@
     fact(facts, 'T₀', fmt(gas.T0, 4));
     const method = (run.coulomb && run.coulomb.method) || (run.spec.coulomb && run.spec.coulomb.method) || '';
     if (gas.q !== 0 && method) fact(facts, 'Coulomb', method);
-    fact(facts, 'step', String(run.step));
-    fact(facts, 't', fmt(run.time, 4) + ' τ');
-    fact(facts, 'T', fmt(run.temperature, 4) + ' ε');
-    const last = state.data.coupling.length ? state.data.coupling[state.data.coupling.length - 1] : null;
-    if (last !== null) fact(facts, 'Γ', fmt(last, 3));
-    fact(facts, 'samples', String(state.data.seq.length));
+    fact(facts, 'step', n ? String(d.step[n - 1]) : String(run.step));
+    fact(facts, 't', fmt(latest.time, 4) + ' τ');
+    fact(facts, 'T', fmt(latest.temperature, 4) + ' ε');
+    if (n) fact(facts, 'Γ', fmt(d.coupling[n - 1], 3));
+    if (n) fact(facts, 'ω/ω_E', fmt(d.ratio[n - 1], 3));
+    fact(facts, 'samples', String(n));
     const warnings = $('run-warnings');
     warnings.replaceChildren();
     for (const w of run.warnings || []) warnings.append(element('li', '', w));
@@ -386,7 +424,7 @@
       state.stream.ended = end;
       setStreamStatus(end.state === 'SUCCEEDED' ? 'ok' : 'warn',
         'ended: ' + end.state + ', ' + state.data.seq.length + ' samples');
-      refreshRun();
+      scheduleRuns(0);
       scheduleRdf(0);
     }
     return retry;
@@ -399,6 +437,7 @@
     if (seq === 0 && s.time === 0) gas.T0 = s.temperature;
     if (gas.T0 === null) gas.T0 = s.temperature;
     d.seq.push(seq);
+    d.step.push(s.step);
     d.time.push(s.time);
     d.temperature.push(s.temperature);
     d.rotational.push(s.rotationalTemperature);
@@ -573,6 +612,7 @@
     if (token) sessionStorage.setItem(TOKEN_KEY, token);
     else sessionStorage.removeItem(TOKEN_KEY);
     $('token').value = token;
+    scheduleRuns(0);
     // Follow the selected run again, from its first sample, with the new credentials.
     const id = state.selected;
     if (id) {
@@ -591,7 +631,7 @@
     });
     $('token-clear').addEventListener('click', () => useToken(''));
     setInterval(draw, DRAW_PERIOD_MS);
-    refreshRuns();
+    scheduleRuns(0);
     const match = /^#run=([A-Za-z0-9_-]{1,64})$/.exec(location.hash);
     if (match) select(match[1]);
   }
