@@ -1,13 +1,16 @@
 // granq-sim: runs one spec to completion in this process (BRIEF.md section 5).
-//   granq-sim SPEC.json --out DIR [--threads K] [--quiet]
+//   granq-sim SPEC.json --out DIR [--threads K] [--quiet] [--forces FILE]
 //   granq-sim [SPEC.json] --resume DIR [--threads K]
 // Writes DIR/spec.json (the spec with its defaults spelled out), DIR/telemetry.csv,
 // DIR/rdf.csv, DIR/snapshots/*.xyz, DIR/checkpoints/checkpoint.bin, DIR/warnings.log, and
-// prints a short telemetry table on stdout and progress on stderr.
+// prints a short telemetry table on stdout and progress on stderr. --forces FILE also writes
+// the Coulomb force on every particle before the first step (the force that step uses) as
+// lines "id fx fy fz" (id = particle index from 1, %.17g), e.g. to compare with other codes.
 // Exit codes: 0 done, 2 bad command line or spec, 1 runtime failure, 130 interrupted (a
 // checkpoint was written; --resume continues bit-identically).
 #include <unistd.h>
 
+#include <Eigen/Core>
 #include <algorithm>
 #include <atomic>
 #include <chrono>
@@ -34,8 +37,8 @@ namespace {
 namespace fs = std::filesystem;
 
 constexpr char kUsage[] =
-    "usage: granq-sim SPEC.json --out DIR [--threads K] [--quiet]\n"
-    "       granq-sim [SPEC.json] --resume DIR [--threads K] [--quiet]\n";
+    "usage: granq-sim SPEC.json --out DIR [--threads K] [--quiet] [--forces FILE]\n"
+    "       granq-sim [SPEC.json] --resume DIR [--threads K] [--quiet] [--forces FILE]\n";
 
 granq::RunControl* g_control = nullptr;
 
@@ -46,6 +49,7 @@ void OnSignal(int) {
 struct Options {
   std::string spec_path;
   std::string out_dir;
+  std::string forces_path;  // --forces: Coulomb forces before the first step
   bool resume = false;
   int threads = 0;
   bool quiet = false;
@@ -82,6 +86,10 @@ std::optional<Options> ParseArgs(int argc, char** argv) {
         return std::nullopt;
       }
       o.threads = static_cast<int>(k);
+    } else if (arg == "--forces") {
+      auto v = value("--forces");
+      if (!v) return std::nullopt;
+      o.forces_path = *v;
     } else if (arg == "--quiet") {
       o.quiet = true;
     } else if (arg == "-h" || arg == "--help") {
@@ -102,6 +110,20 @@ std::optional<Options> ParseArgs(int argc, char** argv) {
     return std::nullopt;
   }
   return o;
+}
+
+// "id fx fy fz" per particle, id = index + 1 (as LAMMPS numbers atoms), full precision.
+void WriteForces(const std::string& path, const Eigen::ArrayX3d& force) {
+  std::string text;
+  text.reserve(static_cast<size_t>(force.rows()) * 80);
+  char line[128];
+  for (Eigen::Index i = 0; i < force.rows(); ++i) {
+    const int n =
+        std::snprintf(line, sizeof line, "%lld %.17g %.17g %.17g\n", static_cast<long long>(i + 1),
+                      force(i, 0), force(i, 1), force(i, 2));
+    text.append(line, static_cast<size_t>(n));
+  }
+  granq::WriteFileAtomically(path, text);
 }
 
 // Prints about 20 rows spread over the run (by time if the run stops on time, else every
@@ -258,6 +280,8 @@ int Run(const Options& options) {
                 coulomb.real_cutoff, coulomb.k_cutoff, coulomb.mesh, coulomb.assignment_order,
                 coulomb.estimated_error);
   granq::WriteFileAtomically(dir / "run.json", metadata);
+  // The solver has evaluated the forces at the current positions; the next Step() uses them.
+  if (!options.forces_path.empty()) WriteForces(options.forces_path, sim.state().force);
 
   granq::OutputDirectory out(dir, options.resume ? sim.next_seq() : -1);
   TablePrinter table(config, options.quiet);

@@ -4,7 +4,9 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <array>
 #include <chrono>
+#include <cmath>
 #include <filesystem>
 #include <fstream>
 #include <sstream>
@@ -14,6 +16,7 @@
 
 #include "granq/io/output_directory.h"
 #include "granq/run_driver.h"
+#include "granq/simulation.h"
 #include "spec/convert.h"
 #include "spec/spec_json.h"
 
@@ -179,6 +182,67 @@ TEST_F(GranqSim, RefusesToOverwriteARunWithoutResume) {
   // Resuming a finished run does nothing and succeeds.
   EXPECT_EQ(Run({"--resume", (dir_ / "run").string()}), 0) << Stderr();
   EXPECT_EQ(CountLines(dir_ / "run" / "telemetry.csv"), 1 + 2);
+}
+
+// Reads a --forces file: "id fx fy fz" per line.
+std::vector<std::array<double, 4>> ReadForces(const fs::path& path) {
+  std::ifstream in(path);
+  std::vector<std::array<double, 4>> rows;
+  std::array<double, 4> r{};
+  while (in >> r[0] >> r[1] >> r[2] >> r[3]) rows.push_back(r);
+  return rows;
+}
+
+TEST_F(GranqSim, ForcesOfTwoChargesFollowCoulombsLawThroughTheNearestImage) {
+  // x = 0.5 and x = 9 in a box of 10: the nearest image is 1.5 away across the boundary.
+  const fs::path spec = WriteSpec("spec.json", R"({"particles": 2, "boxLength": 10,
+      "charge": 1.5, "timeStep": 0.001, "stop": {"steps": 5},
+      "initial": {"positions": [0.5, 5, 5, 9, 5.8, 4.4], "velocities": [0, 0, 0, 0, 0, 0]}})");
+  const fs::path forces = dir_ / "forces.txt";
+  ASSERT_EQ(Run({spec.string(), "--out", (dir_ / "run").string(), "--forces", forces.string(),
+                 "--quiet"}),
+            0)
+      << Stderr();
+  EXPECT_NE(Stdout().find("finished at step 5"), std::string::npos) << Stdout();
+  const auto rows = ReadForces(forces);
+  ASSERT_EQ(rows.size(), 2u);
+  const double r[3] = {1.5, -0.8, 0.6};  // r_1 - r_2 by minimum image
+  const double r2 = r[0] * r[0] + r[1] * r[1] + r[2] * r[2];
+  const double scale = 1.5 * 1.5 / (r2 * std::sqrt(r2));
+  for (int p = 0; p < 2; ++p) {
+    EXPECT_EQ(rows[p][0], p + 1);
+    for (int k = 0; k < 3; ++k) {
+      EXPECT_NEAR(rows[p][1 + k], (p == 0 ? 1 : -1) * scale * r[k], 1e-14) << p << " " << k;
+    }
+  }
+}
+
+TEST_F(GranqSim, ForcesOfAGeneratedGasAreTheEnginesInitialForcesAndSumToZero) {
+  const fs::path spec = WriteSpec("spec.json", R"({"particles": 150, "packingFraction": 0.1,
+      "charge": 1, "seed": 3, "coulomb": {"method": "EWALD", "accuracy": 1e-6},
+      "stop": {"steps": 20}, "timeStep": 0.001})");
+  const fs::path out = dir_ / "run", forces = dir_ / "forces.txt";
+  ASSERT_EQ(Run({spec.string(), "--out", out.string(), "--forces", forces.string(), "--quiet"}), 0)
+      << Stderr();
+  EXPECT_NE(Stdout().find("finished at step 20"), std::string::npos) << Stdout();
+  granq::v1::RunSpec parsed;
+  std::string error;
+  ASSERT_TRUE(granq::spec::ReadRunSpecFile(out / "spec.json", &parsed, &error)) << error;
+  const granq::Simulation sim(granq::spec::ToSimulationConfig(parsed));
+  const auto rows = ReadForces(forces);
+  ASSERT_EQ(rows.size(), 150u);
+  double sum[3] = {0, 0, 0}, squares = 0;
+  for (int i = 0; i < 150; ++i) {
+    EXPECT_EQ(rows[i][0], i + 1);
+    for (int k = 0; k < 3; ++k) {
+      EXPECT_EQ(rows[i][1 + k], sim.state().force(i, k)) << i << " " << k;  // %.17g round trip
+      sum[k] += rows[i][1 + k];
+      squares += rows[i][1 + k] * rows[i][1 + k];
+    }
+  }
+  const double rms = std::sqrt(squares / 150);
+  EXPECT_GT(rms, 0.01);
+  for (double s : sum) EXPECT_LT(std::abs(s), 1e-10 * rms * 150);
 }
 
 }  // namespace
