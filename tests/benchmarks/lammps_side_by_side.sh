@@ -1,0 +1,66 @@
+#!/usr/bin/env bash
+# granq against LAMMPS on the same configurations, and granq's scaling (issue 6, items 1 and 3).
+#   tests/benchmarks/lammps_side_by_side.sh            side by side: minimum image vs coul/cut
+#                                                      (N=1000), Ewald (N=1000), PPPM at measured
+#                                                      errors ~1e-4 and ~1e-5 (N=8000, 64000)
+#   tests/benchmarks/lammps_side_by_side.sh --large    the same plus PPPM at N=216000
+#   tests/benchmarks/lammps_side_by_side.sh --quick    smoke test: N=1000 only, once (~2 min)
+#   tests/benchmarks/lammps_side_by_side.sh --scaling  granq-sim alone, N=1e3..1e6 per solver;
+#                                                      writes the table into README.md
+# Prints a markdown table and writes it to $RESULTS (default build/bench-lammps/side_by_side.md,
+# or scaling.md), with every number in the .json beside it; all but --quick also replace the
+# table between the lammps-table (or scaling-table) markers in README.md.
+# Environment: REPS (repetitions, default 3), TARGET (seconds per timed run, default 2),
+# BUILD_DIR (default build), WORKDIR (scratch, default $BUILD_DIR/bench-lammps/work).
+# Installs what it needs from Debian (lammps, openmpi-bin, python3, python3-numpy, time) and
+# builds granq with deploy/setup.sh if build/bin/granq-sim is missing.
+set -euo pipefail
+cd "$(dirname "$0")/../.."
+
+BUILD_DIR=${BUILD_DIR:-build}
+mode=side_by_side
+extra=()
+for arg in "$@"; do
+  case "$arg" in
+    --quick) extra+=(--quick) ;;
+    --large) extra+=(--large) ;;
+    --scaling) mode=scaling; extra+=(--scaling) ;;
+    -h|--help) sed -n '2,17p' "$0"; exit 0 ;;
+    *) echo "lammps_side_by_side.sh: unknown argument $arg" >&2; exit 2 ;;
+  esac
+done
+
+SUDO=""
+[ "$(id -u)" -eq 0 ] || SUDO=sudo
+PACKAGES=(python3 python3-numpy time)
+[ "$mode" = scaling ] || PACKAGES+=(lammps openmpi-bin)
+missing=()
+for p in "${PACKAGES[@]}"; do
+  dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
+done
+if ((${#missing[@]})); then
+  echo "lammps_side_by_side.sh: installing ${missing[*]}" >&2
+  $SUDO apt-get update -qq
+  DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq --no-install-recommends "${missing[@]}"
+fi
+
+if [ ! -x "$BUILD_DIR/bin/granq-sim" ]; then
+  echo "lammps_side_by_side.sh: building granq (deploy/setup.sh)" >&2
+  BUILD_DIR="$BUILD_DIR" bash deploy/setup.sh
+fi
+
+# Debian's interpreter, which has python3-numpy (a python3 earlier on PATH may not).
+PYTHON=/usr/bin/python3
+[ -x "$PYTHON" ] || PYTHON=python3
+
+OUT_DIR="$BUILD_DIR/bench-lammps"
+WORKDIR=${WORKDIR:-$OUT_DIR/work}
+RESULTS=${RESULTS:-$OUT_DIR/$mode.md}
+mkdir -p "$OUT_DIR" "$WORKDIR"
+args=(--granq-sim "$BUILD_DIR/bin/granq-sim" --lmp "$(command -v lmp || echo lmp)"
+      --workdir "$WORKDIR" --results "$RESULTS" --readme README.md)
+[ -z "${REPS:-}" ] || args+=(--reps "$REPS")
+[ -z "${TARGET:-}" ] || args+=(--target "$TARGET")
+start=$(date +%s)
+"$PYTHON" tests/benchmarks/side_by_side.py "${args[@]}" "${extra[@]}"
+echo "lammps_side_by_side.sh: $(( $(date +%s) - start )) s; table in $RESULTS" >&2
