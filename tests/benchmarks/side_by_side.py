@@ -107,6 +107,7 @@ class Bench:
         self.configs = {}  # N -> (positions, velocities)
         self.initial_json = {}  # N -> '{"positions": [...], "velocities": [...]}'
         self.references = {}  # N -> reference forces (N x 3)
+        self.loads = []  # 1-minute load average at each timed run (the machine is shared)
         self.lmp_env = dict(os.environ, OMP_NUM_THREADS="1")
         self.mpirun = ["mpirun"] + (["--allow-run-as-root"] if os.geteuid() == 0 else []) + \
             ["--bind-to", "none", "-np", str(args.ranks), args.lmp]
@@ -222,9 +223,15 @@ class Bench:
 
     def granq_timed(self, n, method, accuracy, steps, inline=True):
         """ms/step from an (S + 1)-step and a 1-step run (cancels the output at start and end)."""
+        self.loads.append(os.getloadavg()[0])
         long = self.granq(n, method, accuracy, steps + 1, inline=inline)
         short = self.granq(n, method, accuracy, 1, inline=inline)
-        return {"ms": 1e3 * (long["wall"] - short["wall"]) / steps,
+        ms = 1e3 * (long["wall"] - short["wall"]) / steps
+        if ms <= 0:  # the short run hit a load spike: fall back to the printed upper bound
+            log("    granq: 1-step run slower than the %d-step one; using the printed ms/step" %
+                (steps + 1))
+            ms = long["ms_printed"]
+        return {"ms": ms,
                 "ms_printed": long["ms_printed"], "rss_kib": max(long["rss_kib"] or 0,
                                                                  short["rss_kib"] or 0),
                 "params": long["params"]}
@@ -367,13 +374,16 @@ class Bench:
 
     def scan_cutoffs(self, n, style, accuracy):
         """LAMMPS ms/step at each real-space cutoff, the faster of two passes over the list
-        (each run about scan_target seconds); returns (fastest cutoff, {rc: ms})."""
+        (each run about scan_target seconds; the second pass skips cutoffs more than 10 times
+        slower than the fastest); returns (fastest cutoff, {rc: ms})."""
         half = box_length(n) / 2
         cutoffs = [rc for rc in self.args.cutoffs if rc <= half - 0.5]
         timings, steps = {}, {}
         for rc in cutoffs + cutoffs:
             if rc in steps and steps[rc] is None:
                 continue  # failed in the first pass
+            if rc in timings and timings[rc] > 10 * min(timings.values()):
+                continue  # clearly not the fastest: no second run
             s = steps.get(rc) or self.args.min_steps
             try:
                 ms = self.lammps(n, style, accuracy, rc, s)["ms"]
@@ -393,7 +403,8 @@ class Bench:
         return best, timings
 
     def match_granq(self, n, method, start, target, ref):
-        """The loosest request start * 2^k whose measured error is <= target (LAMMPS's)."""
+        """The loosest request start * 2^(k/2) (k integer, at most 16 * start) whose measured
+        error is <= target (LAMMPS's): steps of 2 from start, then one of sqrt(2)."""
         tried = {}
 
         def measure(acc):
@@ -410,6 +421,8 @@ class Bench:
         else:
             while measure(acc) > target and acc / 2 >= 1e-10:
                 acc /= 2
+        if acc * 2 <= min(0.1, start * 16) and measure(acc * math.sqrt(2)) <= target:
+            acc *= math.sqrt(2)
         (rel, ab), params = tried[acc]
         return acc, rel, ab, params
 
@@ -444,6 +457,7 @@ class Bench:
             order = ("lammps", "granq") if rep % 2 == 0 else ("granq", "lammps")
             for code in order:
                 if code == "lammps":
+                    self.loads.append(os.getloadavg()[0])
                     l_ms.append(self.lammps(n, style, lammps_accuracy, rc, steps)["ms"])
                 else:
                     g = self.granq_timed(n, method, g_acc or 1e-4, steps)
@@ -481,24 +495,33 @@ def side_by_side_table(rows, cross, meta):
                 DT, meta["reps"], "F_ref RMS = %.4f at N=1000" % cross["ref_rms"]
                 if cross else "abs. in force units"))
     out.append("")
+    if meta.get("load"):
+        out.append("1-minute load average at the timed runs: median %.2g (%.2g–%.2g) on %d "
+                   "cores; other work on the machine slows both codes, 2-thread and 2-rank "
+                   "runs badly, so the ranges are wide." % (*median_range(meta["load"]),
+                                                         os.cpu_count() or 0))
+        out.append("")
     out.append("| case | N | code | settings | requested accuracy | measured rel. RMS error "
-               "| abs. RMS error | steps | ms/step median (min–max) | speedup LAMMPS/granq |")
-    out.append("|---|---|---|---|---|---|---|---|---|---|")
+               "| abs. RMS error | steps | ms/step median (min–max) | speedup LAMMPS/granq "
+               "(medians) | speedup (minima) |")
+    out.append("|---|---|---|---|---|---|---|---|---|---|---|")
     for r in rows:
         lm, gq = r["lammps"], r["granq"]
         speedup = statistics.median(lm["ms"]) / statistics.median(gq["ms"])
+        speedup_min = min(lm["ms"]) / min(gq["ms"])
         req_l = "%.0e (abs.)" % lm["requested"] if lm["requested"] else "–"
         req_g = "%.3g (rel. to OCP)" % gq["requested"] if gq["requested"] else "–"
-        out.append("| %s | %d | LAMMPS | %s | %s | %.3g | %.3g | %d | %s | |" %
+        out.append("| %s | %d | LAMMPS | %s | %s | %.3g | %.3g | %d | %s | | |" %
                    (r["case"], r["n"], lm["settings"], req_l, lm["rel"], lm["abs"], r["steps"],
                     fmt_ms(lm["ms"])))
-        out.append("| %s | %d | granq | %s | %s | %.3g | %.3g | %d | %s | **%.2f** |" %
+        out.append("| %s | %d | granq | %s | %s | %.3g | %.3g | %d | %s | **%.2f** | %.2f |" %
                    (r["case"], r["n"], gq["settings"], req_g, gq["rel"], gq["abs"], r["steps"],
-                    fmt_ms(gq["ms"]), speedup))
+                    fmt_ms(gq["ms"]), speedup, speedup_min))
     out.append("")
     scans = [r for r in rows if r["scan"]]
     if scans:
-        out.append("LAMMPS real-space cutoff scan (ms/step, the faster of two runs; the fastest cutoff is used):")
+        out.append("LAMMPS real-space cutoff scan (ms/step, the faster of two runs, or one run "
+                   "if over 10x the fastest; the fastest cutoff is used):")
         out.append("")
         for r in scans:
             best = min(r["scan"], key=r["scan"].get)
@@ -571,6 +594,10 @@ def scaling(bench, args, meta):
              "charges q=1 at number density 0.1, T0=1, dt=%g; generated by "
              "`tests/benchmarks/lammps_side_by_side.sh --scaling`, not typed." %
              (args.reps, args.threads, meta["machine"], meta["date"], meta["commit"], DT), ""]
+    if bench.loads:
+        lines.append("1-minute load average at the timed runs: median %.2g (%.2g–%.2g) on %d "
+                     "cores." % (*median_range(bench.loads), os.cpu_count() or 0))
+        lines.append("")
     lines.append("| solver | " + " | ".join("N=%d" % n for n in sizes) +
                  " | fitted exponent | peak RSS at largest N |")
     lines.append("|---|" + "---|" * len(sizes) + "---|---|")
@@ -684,6 +711,7 @@ def main():
     log("cross-check N=1000: granq EWALD 1e-10 vs LAMMPS ewald 1e-10: %.3g relative, with "
         "the exact erfc %.3g" % (cross["rel"], cross["rel_exact_erfc"]))
     rows = [bench.case(*c) for c in cases]
+    meta["load"] = bench.loads
     table = side_by_side_table(rows, cross, meta)
     table += "\nTotal runtime of the script: %.0f s.\n" % (time.time() - start)
     print(table)
