@@ -1,11 +1,12 @@
 // granq-sim: runs one spec to completion in this process (BRIEF.md section 5).
 //   granq-sim SPEC.json --out DIR [--threads K] [--quiet] [--forces FILE]
-//   granq-sim [SPEC.json] --resume DIR [--threads K]
+//   granq-sim [SPEC.json] --resume DIR [--threads K] [--forces FILE]
 // Writes DIR/spec.json (the spec with its defaults spelled out), DIR/telemetry.csv,
 // DIR/rdf.csv, DIR/snapshots/*.xyz, DIR/checkpoints/checkpoint.bin, DIR/warnings.log, and
 // prints a short telemetry table on stdout and progress on stderr. --forces FILE also writes
-// the Coulomb force on every particle before the first step (the force that step uses) as
-// lines "id fx fy fz" (id = particle index from 1, %.17g), e.g. to compare with other codes.
+// the Coulomb force on every particle before the first step (the force that step uses; with
+// --resume, before the next step) as lines "id fx fy fz" (id = particle index + 1, %.17g),
+// e.g. to compare with other codes, and then runs as usual.
 // Exit codes: 0 done, 2 bad command line or spec, 1 runtime failure, 130 interrupted (a
 // checkpoint was written; --resume continues bit-identically).
 #include <unistd.h>

@@ -487,11 +487,13 @@ def side_by_side_table(rows, cross, meta):
     out = []
     out.append("## granq vs LAMMPS, side by side (%s)" % meta["date"])
     out.append("")
-    out.append("%s; LAMMPS %s on %d MPI ranks, granq-sim --threads %d; N equal charges q=1, "
+    out.append("%s; LAMMPS %s on %d MPI ranks, granq-sim (commit %s) --threads %d; generated "
+               "by `tests/benchmarks/lammps_side_by_side.sh`; N equal charges q=1, "
                "number density 0.1, d=1, T0=1, seed %d, dt=%g; ms/step: median of %d "
                "(min–max), interleaved. Errors: RMS |F - F_ref| over particles at step 0, "
                "relative to RMS |F_ref| (%s); F_ref = granq EWALD at accuracy 1e-10." %
-               (meta["machine"], meta["lammps_version"], meta["ranks"], meta["threads"], SEED,
+               (meta["machine"], meta["lammps_version"], meta["ranks"], meta["commit"],
+                meta["threads"], SEED,
                 DT, meta["reps"], "F_ref RMS = %.4f at N=1000" % cross["ref_rms"]
                 if cross else "abs. in force units"))
     out.append("")
@@ -547,27 +549,27 @@ def side_by_side_table(rows, cross, meta):
 
 # ---------------------------------------------------------------- scaling
 
-SCALING_SOLVERS = [("minimum image", "MINIMUM_IMAGE", None, 2.0),
-                   ("Ewald 1e-4", "EWALD", 1e-4, 1.5),
-                   ("PPPM 1e-4", "PPPM", 1e-4, 1.1)]
+# (label, method, accuracy, exponent guessed for the prediction, skip sizes predicted slow)
+SCALING_SOLVERS = [("minimum image", "MINIMUM_IMAGE", None, 2.0, True),
+                   ("Ewald 1e-4", "EWALD", 1e-4, 1.5, True),
+                   ("PPPM 1e-4", "PPPM", 1e-4, 1.1, False)]
 
 
 def scaling(bench, args, meta):
     sizes = args.scaling_sizes
     results = []
-    for label, method, acc, guess in SCALING_SOLVERS:
+    for label, method, acc, guess, may_skip in SCALING_SOLVERS:
         points, prev = {}, None
         cells = {}
         rss = None
         for n in sizes:
-            if prev is not None:
-                predicted = prev[1] * (n / prev[0]) ** guess
-                if predicted > 1e3 * args.max_step_seconds:
-                    cells[n] = "skipped (~%.0f s/step)" % (predicted / 1e3)
-                    log("scaling %s N=%d: skipped, about %.1f s/step" %
-                        (label, n, predicted / 1e3))
-                    continue
-                steps = bench.steps_for(predicted)
+            predicted = prev[1] * (n / prev[0]) ** guess if prev else None
+            if may_skip and predicted and predicted > 1e3 * args.max_step_seconds:
+                cells[n] = "skipped (~%.0f s/step)" % (predicted / 1e3)
+                log("scaling %s N=%d: skipped, about %.1f s/step" % (label, n, predicted / 1e3))
+                continue
+            if predicted and bench.steps_for(predicted) == args.min_steps:
+                steps = args.min_steps  # long enough at the fewest steps: no pilot
             else:
                 steps = bench.steps_for(bench.pilot(
                     lambda s: bench.granq_timed(n, method, acc, s, inline=False)["ms"]))
