@@ -6,6 +6,10 @@ target_link_libraries(engine_benchmark PRIVATE granq_engine granq_warnings bench
 add_executable(pppm_benchmark pppm_benchmark.cc)
 target_link_libraries(pppm_benchmark PRIVATE granq_engine granq_warnings benchmark::benchmark_main)
 
+# Kernel micro-benchmarks (PPPM phases through a friend accessor, contact detection).
+add_executable(kernel_benchmark kernel_benchmark.cc)
+target_link_libraries(kernel_benchmark PRIVATE granq_engine granq_warnings benchmark::benchmark_main)
+
 # A bounded load test of a running granqd on loopback (not in CTest).
 add_executable(service_load service_load.cc)
 target_link_libraries(service_load PRIVATE granq_spec granq_proto gRPC::grpc++ granq_warnings)

@@ -5,9 +5,11 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstdio>
 #include <numbers>
 
 #include "granq/coulomb/ewald_coulomb.h"
+#include "granq/coulomb/ewald_real_space.h"
 #include "granq/coulomb/minimum_image_coulomb.h"
 #include "granq/initial_state.h"
 #include "granq/random.h"
@@ -195,6 +197,76 @@ TEST(EwaldCoulomb, BitIdenticalForAnyThreadCount) {
 // Minimum image (seed eq. 3.8) against the Ewald sum of the One Component Plasma: the seed
 // (sec. 3.2.2, after Brush, Sahlin & Teller) uses it only for Gamma < 10, where the two agree
 // on the energy; in a Coulomb crystal (Gamma >> 10) the cube truncation gets the forces wrong.
+// The polynomial erfc and exp of the real-space kernel against libm.
+TEST(EwaldRealSpace, ErfcAndExpMatchLibm) {
+  double worst_erfc = 0.0, worst_exp = 0.0;
+  for (int i = 0; i <= 200000; ++i) {
+    const double x = i * 1e-4;  // 0 .. 20
+    worst_erfc = std::max(worst_erfc, std::abs(ewald_detail::Erfc(x) / std::erfc(x) - 1.0));
+    const double y = -i * 708.0 / 200000;
+    worst_exp = std::max(worst_exp, std::abs(ewald_detail::ExpNonPositive(y) / std::exp(y) - 1.0));
+  }
+  std::printf("max relative error: erfc %.2g, exp %.2g\n", worst_erfc, worst_exp);
+  EXPECT_LT(worst_erfc, 2e-13);
+  EXPECT_LT(worst_exp, 1e-15);
+}
+
+// The real-space sum on cells (per-cell lists, and the direct path for cells whose list would
+// not fit: a dense cluster) and by all pairs, against the O(N^2) sum with libm's erfc.
+TEST(EwaldRealSpace, MatchesDirectPairSum) {
+  struct Case {
+    const char* name;
+    int uniform, clustered;
+    double length, cutoff;
+  };
+  for (const Case& c : {Case{"cells", 3000, 0, 30.0, 4.0}, Case{"cluster", 1500, 5000, 40.0, 6.0},
+                        Case{"all pairs", 400, 0, 12.0, 5.5}}) {
+    const int n = c.uniform + c.clustered;
+    Random rng(7, RandomPurpose::kPlacement);
+    Eigen::ArrayX3d r(n, 3);
+    Eigen::ArrayXd q(n);
+    for (int i = 0; i < n; ++i) {
+      const double side = i < c.uniform ? c.length : 3.0;  // the cluster: a cube of side 3
+      for (int k = 0; k < 3; ++k) r(i, k) = side * rng.Uniform();
+      q[i] = i % 3 == 0 ? -1.0 : 0.5;
+    }
+    const PeriodicBox box{c.length};
+    const double alpha = 3.0 / c.cutoff;
+    Eigen::ArrayX3d expected = Eigen::ArrayX3d::Zero(n, 3);
+    double expected_energy = 0.0;
+    for (int i = 0; i < n; ++i) {
+      for (int j = i + 1; j < n; ++j) {
+        double d[3], r2 = 0.0;
+        for (int k = 0; k < 3; ++k) {
+          d[k] = box.MinimumImage(r(i, k) - r(j, k));
+          r2 += d[k] * d[k];
+        }
+        if (r2 >= c.cutoff * c.cutoff) continue;
+        const double rr = std::sqrt(r2), qq = q[i] * q[j];
+        const double e = qq * std::erfc(alpha * rr) / rr;
+        const double s =
+            (e + qq * 2.0 * alpha / std::sqrt(std::numbers::pi) * std::exp(-alpha * alpha * r2)) /
+            r2;
+        expected_energy += e;
+        for (int k = 0; k < 3; ++k) {
+          expected(i, k) += s * d[k];
+          expected(j, k) -= s * d[k];
+        }
+      }
+    }
+    EwaldRealSpace one(box, n, alpha, c.cutoff, 1), three(box, n, alpha, c.cutoff, 3);
+    Eigen::ArrayX3d f1 = Eigen::ArrayX3d::Zero(n, 3), f3 = Eigen::ArrayX3d::Zero(n, 3);
+    const double e1 = one.AddForces(r, q, f1), e3 = three.AddForces(r, q, f3);
+    const double error = (f1 - expected).abs().maxCoeff() / Rms(expected);
+    std::printf("%s: %d cells per side, max force error %.2g of the RMS force, energy %.2g\n",
+                c.name, one.cells_per_side(), error, std::abs(e1 / expected_energy - 1.0));
+    EXPECT_LT(error, 1e-11) << c.name;
+    EXPECT_NEAR(e1, expected_energy, 1e-12 * std::abs(expected_energy)) << c.name;
+    EXPECT_EQ(e1, e3) << c.name;
+    EXPECT_TRUE((f1 == f3).all()) << c.name;
+  }
+}
+
 TEST(EwaldVersusMinimumImage, AgreeOnTheEnergyOfAWeaklyCoupledGasNotOnACrystal) {
   // Weak coupling: an elastic charged gas relaxed at Gamma ~ 1 (20 plasma periods).
   SimulationConfig c;

@@ -2,15 +2,30 @@
 //   E_real = sum_{i<j, r < r_c} q_i q_j erfc(alpha r) / r
 //   F_i    = q_i sum_j q_j [erfc(alpha r) / r^2 + 2 alpha / sqrt(pi) exp(-alpha^2 r^2) / r] r_ij /
 //   r
-// pairs by minimum image (r_c <= L/2) on linked cells of side >= r_c. Shared by EwaldCoulomb and
-// PppmCoulomb.
+// pairs by minimum image (r_c <= L/2) on linked cells. Shared by EwaldCoulomb and PppmCoulomb.
 //
-// Determinism: each particle sums its own neighbours in a fixed order (no Newton's third law
-// between threads), and the energy adds per-particle terms in index order, so results do not
-// depend on the thread count. Not thread-safe: one instance per solver.
+// Cells have side >= r_c / 2 (all pairs by minimum image below 5 cells per side), x fastest, so
+// that neighbour cells come as rows of consecutive particles. Each pair is computed once
+// (Newton's third law), from the cell that comes first in the forward half of the 5 x 5 x 5
+// stencil. Per cell, its particles and the forward candidates within r_c of the cell's box are
+// copied into a list (with the periodic shift applied); each particle packs the list entries
+// after it with r < r_c into a buffer (AVX-512 compress where available), the pair function runs
+// over the packed pairs at full vector width with erfc and exp evaluated by polynomials
+// (ewald_detail below, ~1e-13 relative) instead of libm calls, and the reactions are gathered
+// per list entry, then added to the partners once per cell.
+//
+// Determinism: the work is split into z-slabs of >= 2 cell layers, a number fixed by the
+// geometry; a slab's pairs reach only into itself and the next slab, whose share goes to a
+// separate array added at the end, so slabs run on any threads in any order and every force is
+// summed in the same order. The pair sums of a particle go into 8 partial sums by packed-pair
+// index, the same on every instruction set (no FMA, IEEE sqrt and division; the scalar loops
+// pack the same pairs as the AVX-512 ones), and the energy adds per-particle terms in cell order,
+// so results depend neither on the thread count nor on the SIMD width. Not thread-safe: one
+// instance per solver. All buffers are allocated in the constructor.
 #pragma once
 
 #include <Eigen/Core>
+#include <cstdint>
 #include <vector>
 
 #include "granq/periodic_box.h"
@@ -27,6 +42,16 @@ namespace granq {
 // A constant (no force); it vanishes for neutral systems and as r_c -> inf.
 double RealSpaceTailEnergy(double total_charge, double volume, double alpha, double cutoff);
 
+namespace ewald_detail {
+// exp(y) for y <= 0 (clamped at -708): Cody-Waite reduction and a degree-12 Taylor polynomial,
+// within 2 ulp. Plain IEEE arithmetic, so vectorised and scalar code give the same bits.
+double ExpNonPositive(double y);
+// erfc(x) for x >= 0 as exp(-x^2) t P(t), t = 1 / (1 + 0.3275911 x) (the variable of Abramowitz
+// & Stegun 7.1.26) and P a degree-18 Chebyshev fit of erfcx(x) / t on t in [0, 1]: relative error
+// below 1e-13 for every x >= 0.
+double Erfc(double x);
+}  // namespace ewald_detail
+
 class EwaldRealSpace {
  public:
   EwaldRealSpace(const PeriodicBox& box, Eigen::Index particles, double alpha, double cutoff,
@@ -38,17 +63,37 @@ class EwaldRealSpace {
 
   double alpha() const { return alpha_; }
   double cutoff() const { return cutoff_; }
+  int cells_per_side() const { return m_; }
+  int reach() const { return reach_; }
+
+  // Packed candidate pairs of one thread: displacement, r^2 and the partner's charge.
+  // Per-thread work arrays: packed pairs (displacement, r^2, partner charge, the pair force on
+  // i, partner index) and one cell's neighbour list (shifted coordinates, charge, slot and the
+  // reaction forces gathered for it).
+  struct PairBuffer {
+    std::vector<double> dx, dy, dz, r2, q, px, py, pz;
+    std::vector<int64_t> index;
+    std::vector<double> lx, ly, lz, lq, lfx, lfy, lfz;
+    std::vector<int64_t> lslot;
+    std::vector<uint8_t> chunk_mask;  // which entries of each 8-entry list chunk were packed
+  };
 
  private:
+  void Sort(const Eigen::ArrayX3d& position, const Eigen::ArrayXd& charge);
+
   PeriodicBox box_;
   double alpha_;
   double cutoff_;
   int threads_;
-  int m_;  // cells per side; < 3 means all pairs by minimum image
+  int m_;      // cells per side; 1 means all pairs by minimum image
+  int reach_;  // neighbour cells searched each way per axis (2; 0 for all pairs)
   std::vector<int> cell_start_, sorted_, cell_of_, cursor_;
+  std::vector<int> slab_layer_;            // first z-layer of each slab, then m
   std::vector<double> sx_, sy_, sz_, sq_;  // coordinates and charges in cell order
-  Eigen::ArrayX3d sorted_force_;
-  std::vector<double> particle_energy_;
+  std::vector<double> fx_, fy_, fz_;       // per slot: pairs handled by its own slab
+  std::vector<double> gx_, gy_, gz_;       // per slot: pairs handled by the previous slab
+  std::vector<double> energy_;             // per slot
+  std::vector<PairBuffer> buffers_;        // one per thread
 };
 
 }  // namespace granq

@@ -49,16 +49,20 @@ Plan Plan::ComplexToReal3d(int n0, int n1, int n2, fftw_complex* in, double* out
   return Plan(p);
 }
 
-Plan Plan::RealToComplex2d(int n0, int n1, double* in, fftw_complex* out, unsigned flags) {
+Plan Plan::RealToComplex2d(int n0, int n1, int row_stride, double* in, fftw_complex* out,
+                           unsigned flags) {
+  const int n[2] = {n0, n1}, in_embed[2] = {n0, row_stride}, out_embed[2] = {n0, n1 / 2 + 1};
   std::lock_guard<std::mutex> lock(PlannerMutex());
-  fftw_plan p = fftw_plan_dft_r2c_2d(n0, n1, in, out, flags);
+  fftw_plan p = fftw_plan_many_dft_r2c(2, n, 1, in, in_embed, 1, 0, out, out_embed, 1, 0, flags);
   if (p == nullptr) throw Error("FFTW could not plan a 2D r2c transform");
   return Plan(p);
 }
 
-Plan Plan::ComplexToReal2d(int n0, int n1, fftw_complex* in, double* out, unsigned flags) {
+Plan Plan::ComplexToReal2d(int n0, int n1, int row_stride, fftw_complex* in, double* out,
+                           unsigned flags) {
+  const int n[2] = {n0, n1}, in_embed[2] = {n0, n1 / 2 + 1}, out_embed[2] = {n0, row_stride};
   std::lock_guard<std::mutex> lock(PlannerMutex());
-  fftw_plan p = fftw_plan_dft_c2r_2d(n0, n1, in, out, flags);
+  fftw_plan p = fftw_plan_many_dft_c2r(2, n, 1, in, in_embed, 1, 0, out, out_embed, 1, 0, flags);
   if (p == nullptr) throw Error("FFTW could not plan a 2D c2r transform");
   return Plan(p);
 }

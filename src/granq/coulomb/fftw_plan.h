@@ -71,10 +71,11 @@ class Plan {
   static Plan ComplexToReal3d(int n0, int n1, int n2, fftw_complex* in, double* out,
                               unsigned flags = FFTW_ESTIMATE);
 
-  // One x-plane of the 3D transforms: n0 x n1 real <-> n0 x (n1 / 2 + 1) complex, out of place.
-  static Plan RealToComplex2d(int n0, int n1, double* in, fftw_complex* out,
+  // One x-plane of the 3D transforms: n0 x n1 real <-> n0 x (n1 / 2 + 1) complex, out of place,
+  // the real rows `row_stride` >= n1 apart (the points beyond n1 are neither read nor written).
+  static Plan RealToComplex2d(int n0, int n1, int row_stride, double* in, fftw_complex* out,
                               unsigned flags = FFTW_ESTIMATE);
-  static Plan ComplexToReal2d(int n0, int n1, fftw_complex* in, double* out,
+  static Plan ComplexToReal2d(int n0, int n1, int row_stride, fftw_complex* in, double* out,
                               unsigned flags = FFTW_ESTIMATE);
   // `howmany` in-place complex DFTs of length n, element stride `stride`, the transforms
   // `distance` apart; sign FFTW_FORWARD (-1) or FFTW_BACKWARD (+1), unnormalised.

@@ -227,6 +227,203 @@ constexpr int kProxyMesh = 40;
 
 namespace pppm_detail {
 
+// The pieces of M_p as polynomials in f, by the recursion M_1 = 1 on [0, 1),
+//   M_n(x) = [x M_{n-1}(x) + (n - x) M_{n-1}(x - 1)] / (n - 1)   (de Boor):
+// on the unit interval j (x = j + f), M_n = [(j + f) P_{n-1,j} + (n - j - f) P_{n-1,j-1}] / (n-1).
+// Lane k holds the weight of mesh point first + k, the piece j = p - 1 - k; lanes >= p are 0.
+WeightTable MakeWeightTable(int order) {
+  std::array<std::array<double, kPppmMaxOrder + 1>, kPppmMaxOrder + 1> piece{}, next{};
+  piece[0][0] = 1.0;  // [j][d]
+  for (int n = 2; n <= order; ++n) {
+    for (auto& row : next) row.fill(0.0);
+    for (int j = 0; j < n; ++j) {
+      for (int d = 0; d < n; ++d) {
+        const double a = j < n - 1 ? piece[j][d] : 0.0;  // P_{n-1,j}, zero outside [0, n-1)
+        const double a1 = j < n - 1 && d > 0 ? piece[j][d - 1] : 0.0;
+        const double b = j > 0 ? piece[j - 1][d] : 0.0;  // P_{n-1,j-1}
+        const double b1 = j > 0 && d > 0 ? piece[j - 1][d - 1] : 0.0;
+        next[j][d] = (j * a + a1 + (n - j) * b - b1) / (n - 1);
+      }
+    }
+    piece = next;
+  }
+  WeightTable table{};
+  for (int k = 0; k < order; ++k) {
+    for (int d = 0; d < order; ++d) table.c[d][k] = piece[order - 1 - k][d];
+  }
+  return table;
+}
+
+const WeightTable& WeightTableOf(int order) {
+  static const std::array<WeightTable, kPppmMaxOrder + 1> tables = [] {
+    std::array<WeightTable, kPppmMaxOrder + 1> t{};
+    for (int p = 1; p <= kPppmMaxOrder; ++p) t[p] = MakeWeightTable(p);
+    return t;
+  }();
+  return tables[order];
+}
+
+}  // namespace pppm_detail
+
+namespace {
+
+// Charge spreading and force interpolation, per range of slots. A stencil row is always 8
+// consecutive doubles (weights beyond the order are zero; rows carry kGhosts extra points), so
+// the z loop is one 8-wide vector operation. Compiled for AVX-512, AVX2 and baseline x86-64
+// (target_clones), with the same arithmetic in every clone (no FMA contraction in the engine).
+struct SpreadArgs {
+  int mesh, order, row_stride, plane_stride;
+  const int* first;
+  const double* offset;
+  const double* charge;
+  double* rho;
+};
+
+struct InterpolateArgs {
+  int mesh, order, row_stride, plane_stride;
+  const int* first;
+  const double* offset;
+  const double* charge;
+  const int* order_of_slot;
+  const double* ex;
+  const double* ey;
+  const double* ez;
+  double* fx;
+  double* fy;
+  double* fz;
+};
+
+constexpr int kLanes = pppm_detail::kWeightLanes;
+
+// Eight doubles as one value (GCC vector extension: one zmm, two ymm or four xmm registers, the
+// same lane-wise operations in each), loaded and stored unaligned.
+typedef double Lanes8 __attribute__((vector_size(8 * sizeof(double)), aligned(8)));
+static_assert(kLanes == 8);
+
+// pppm_detail::EvaluateWeights with the order known at compile time (the same operations).
+template <int P>
+[[gnu::always_inline]] inline void Weights(const pppm_detail::WeightTable& t, double f, Lanes8& w) {
+  w = *reinterpret_cast<const Lanes8*>(t.c[P - 1]);
+  for (int d = P - 2; d >= 0; --d) w = w * f + *reinterpret_cast<const Lanes8*>(t.c[d]);
+}
+
+template <int P>
+[[gnu::always_inline]] inline void SpreadRange(const SpreadArgs& a, int begin, int end) {
+  const pppm_detail::WeightTable& table = pppm_detail::WeightTableOf(P);
+  const int m = a.mesh;
+  for (int s = begin; s < end; ++s) {
+    Lanes8 wx, wy, wz;
+    Weights<P>(table, a.offset[3 * s], wx);
+    Weights<P>(table, a.offset[3 * s + 1], wy);
+    Weights<P>(table, a.offset[3 * s + 2], wz);
+    const int fx = a.first[3 * s], fy = a.first[3 * s + 1], fz = a.first[3 * s + 2];
+    const double q = a.charge[s];
+    for (int i = 0; i < P; ++i) {
+      const int ix = fx + i < m ? fx + i : fx + i - m;
+      double* plane = a.rho + static_cast<size_t>(ix) * a.plane_stride + fz;
+      const double qx = q * wx[i];
+      for (int j = 0; j < P; ++j) {
+        const int iy = fy + j < m ? fy + j : fy + j - m;
+        Lanes8* row = reinterpret_cast<Lanes8*>(plane + static_cast<size_t>(iy) * a.row_stride);
+        const double qxy = qx * wy[j];
+        *row = *row + qxy * wz;
+      }
+    }
+  }
+}
+
+template <int P>
+[[gnu::always_inline]] inline void InterpolateRange(const InterpolateArgs& a, int begin, int end) {
+  const pppm_detail::WeightTable& table = pppm_detail::WeightTableOf(P);
+  const int m = a.mesh;
+  for (int s = begin; s < end; ++s) {
+    Lanes8 wx, wy, wz;
+    Weights<P>(table, a.offset[3 * s], wx);
+    Weights<P>(table, a.offset[3 * s + 1], wy);
+    Weights<P>(table, a.offset[3 * s + 2], wz);
+    const int fx = a.first[3 * s], fy = a.first[3 * s + 1], fz = a.first[3 * s + 2];
+    Lanes8 sx = {}, sy = {}, sz = {};
+    for (int i = 0; i < P; ++i) {
+      const int ix = fx + i < m ? fx + i : fx + i - m;
+      const size_t plane = static_cast<size_t>(ix) * a.plane_stride + fz;
+      for (int j = 0; j < P; ++j) {
+        const int iy = fy + j < m ? fy + j : fy + j - m;
+        const size_t row = plane + static_cast<size_t>(iy) * a.row_stride;
+        const Lanes8 w = (wx[i] * wy[j]) * wz;
+        sx += w * *reinterpret_cast<const Lanes8*>(a.ex + row);
+        sy += w * *reinterpret_cast<const Lanes8*>(a.ey + row);
+        sz += w * *reinterpret_cast<const Lanes8*>(a.ez + row);
+      }
+    }
+    auto sum = [](const Lanes8& v) {
+      return ((v[0] + v[1]) + (v[2] + v[3])) + ((v[4] + v[5]) + (v[6] + v[7]));
+    };
+    const int i = a.order_of_slot[s];
+    const double q = a.charge[s];
+    a.fx[i] += q * sum(sx);
+    a.fy[i] += q * sum(sy);
+    a.fz[i] += q * sum(sz);
+  }
+}
+
+__attribute__((target_clones("arch=x86-64-v4", "arch=x86-64-v3", "default"))) void SpreadCharges(
+    const SpreadArgs& a, int begin, int end) {
+  switch (a.order) {
+    case 1:
+      SpreadRange<1>(a, begin, end);
+      break;
+    case 2:
+      SpreadRange<2>(a, begin, end);
+      break;
+    case 3:
+      SpreadRange<3>(a, begin, end);
+      break;
+    case 4:
+      SpreadRange<4>(a, begin, end);
+      break;
+    case 5:
+      SpreadRange<5>(a, begin, end);
+      break;
+    case 6:
+      SpreadRange<6>(a, begin, end);
+      break;
+    default:
+      SpreadRange<7>(a, begin, end);
+      break;
+  }
+}
+
+__attribute__((target_clones("arch=x86-64-v4", "arch=x86-64-v3", "default"))) void
+InterpolateFields(const InterpolateArgs& a, int begin, int end) {
+  switch (a.order) {
+    case 1:
+      InterpolateRange<1>(a, begin, end);
+      break;
+    case 2:
+      InterpolateRange<2>(a, begin, end);
+      break;
+    case 3:
+      InterpolateRange<3>(a, begin, end);
+      break;
+    case 4:
+      InterpolateRange<4>(a, begin, end);
+      break;
+    case 5:
+      InterpolateRange<5>(a, begin, end);
+      break;
+    case 6:
+      InterpolateRange<6>(a, begin, end);
+      break;
+    default:
+      InterpolateRange<7>(a, begin, end);
+      break;
+  }
+}
+
+}  // namespace
+
+namespace pppm_detail {
+
 double ErrorFunctionalOf(double length, int mesh, int order, double alpha) {
   return ErrorFunctional(length, mesh, order, alpha);
 }
@@ -246,26 +443,15 @@ inline int FirstPoint(int order, double u) {
 
 // Centred cardinal B-spline W_p (support p h): the particle at u touches the mesh points j with
 // |u - j| < p/2. With t = u - p/2, f = t - floor t, the first such point is floor t + 1 and the
-// weight of point first + k is M_p(f + p - 1 - k), M_p the B-spline on [0, p] computed by the
-// recursion M_1 = 1 on [0, 1), M_n(x) = [x M_{n-1}(x) + (n - x) M_{n-1}(x - 1)] / (n - 1)
-// (de Boor; Essmann et al., J. Chem. Phys. 103, 8577 (1995) eq. 4.1). Its Fourier transform is
-// h sinc^p(k h / 2), the U(k) of the influence function.
+// weight of point first + k is M_p(f + p - 1 - k), M_p the B-spline on [0, p] (Essmann et al.,
+// J. Chem. Phys. 103, 8577 (1995) eq. 4.1), a polynomial of degree p - 1 in f (WeightTable). Its
+// Fourier transform is h sinc^p(k h / 2), the U(k) of the influence function.
 int AssignmentWeights(int order, double u, double* w) {
   const double t = u - 0.5 * order;
   const double floor_t = std::floor(t);
-  const double f = t - floor_t;
-  double b[kPppmMaxOrder];  // b[i] = M_n(f + i)
-  b[0] = 1.0;
-  for (int n = 2; n <= order; ++n) {
-    const double inv = 1.0 / (n - 1);
-    b[n - 1] = 0.0;
-    for (int i = n - 1; i >= 0; --i) {
-      const double x = f + i;
-      const double left = b[i], right = i > 0 ? b[i - 1] : 0.0;
-      b[i] = inv * (x * left + (n - x) * right);
-    }
-  }
-  for (int k = 0; k < order; ++k) w[k] = b[order - 1 - k];
+  double lanes[kWeightLanes];
+  EvaluateWeights(WeightTableOf(order), order, t - floor_t, lanes);
+  for (int k = 0; k < order; ++k) w[k] = lanes[k];
   return static_cast<int>(floor_t) + 1;  // = FirstPoint(order, u): the same expression
 }
 
@@ -389,18 +575,35 @@ void PppmCoulomb::Configure(const PppmParameters& parameters) {
   // x-planes are padded so that their stride is an odd multiple of 64 bytes: with a stride that
   // is a multiple of 4 KiB (M = 128, 256 for the spectrum) the x-columns of the FFT and the p
   // planes of a stencil all fall into one cache set, which made M = 256 ten times slower.
-  real_stride_ = m_ * m_ + (8 - (m_ * m_) % 16 + 16) % 16;    // = 8 mod 16 doubles
-  complex_stride_ = m_ * mz_ + (4 - (m_ * mz_) % 8 + 8) % 8;  // = 4 mod 8 complex
+  row_stride_ = m_ + kGhosts + 1;  // one spare point: rows of M + 8 doubles
+  const int plane_points = m_ * row_stride_;
+  real_stride_ = plane_points + (8 - plane_points % 16 + 16) % 16;  // = 8 mod 16 doubles
+  complex_stride_ = m_ * mz_ + (4 - (m_ * mz_) % 8 + 8) % 8;        // = 4 mod 8 complex
+  // Charge spreading in chunks of consecutive x-planes (by the first plane of the stencil), an
+  // even number of them, each >= p - 1 planes wide: a chunk's stencils reach into the next chunk
+  // only, so the even chunks run in parallel, then the odd ones, and every mesh point adds its
+  // charges in the same order whatever the thread count. Below two such chunks, one.
+  {
+    const int width = std::max(p - 1, 1);
+    int chunks = 2 * (m_ / (2 * width));
+    if (chunks < 2) chunks = 1;
+    spread_chunk_.resize(chunks + 1);
+    for (int c = 0; c <= chunks; ++c) spread_chunk_[c] = c * m_ / chunks;
+  }
   const size_t real_size = static_cast<size_t>(m_) * real_stride_;
   const size_t complex_size = static_cast<size_t>(m_) * complex_stride_;
   for (auto& f : field_) f = fftw::RealBuffer(real_size);
   rho_k_ = fftw::ComplexBuffer(complex_size);
   scratch_k_ = fftw::ComplexBuffer(complex_size);
   // A 3D DFT is 2D DFTs of the x-planes followed by 1D DFTs along x of every (y, z) column.
-  // Batches of columns are whole y-rows (two for even M, so that every batch starts at the same
-  // SIMD alignment; FFTW's new-array execute needs that, or a plan made FFTW_UNALIGNED).
+  // Columns go in batches of kColumnBlock consecutive (y, z) indices (the last batch holds the
+  // rest): batches then start 512 bytes apart, at the plane's SIMD alignment, which FFTW's
+  // new-array execute needs (planning FFTW_UNALIGNED instead made the column pass 2-3x slower).
   const int plane_real = real_stride_, plane_complex = complex_stride_;
-  column_block_ = (m_ % 2 == 0 ? 2 : 1) * mz_;
+  const int columns = m_ * mz_;
+  column_block_ = std::min(kColumnBlock, columns);
+  column_batches_ = (columns + column_block_ - 1) / column_block_;
+  const int rest = columns - (column_batches_ - 1) * column_block_;
   auto same_alignment = [](auto* base, int count, int step) {
     const int a = fftw_alignment_of(reinterpret_cast<double*>(base));
     for (int i = 1; i < count; ++i) {
@@ -410,20 +613,27 @@ void PppmCoulomb::Configure(const PppmParameters& parameters) {
     return true;
   };
   const bool planes_aligned = same_alignment(field_[0].data(), m_, plane_real) &&
-                              same_alignment(rho_k_.data(), m_, plane_complex);
-  const bool columns_aligned =
-      same_alignment(rho_k_.data(), m_ * mz_ / column_block_, column_block_);
+                              same_alignment(rho_k_.data(), m_, plane_complex) &&
+                              same_alignment(scratch_k_.data(), m_, plane_complex);
+  const bool columns_aligned = same_alignment(rho_k_.data(), column_batches_, column_block_) &&
+                               same_alignment(scratch_k_.data(), column_batches_, column_block_);
   const unsigned plane_flags = FFTW_ESTIMATE | (planes_aligned ? 0u : FFTW_UNALIGNED);
   const unsigned column_flags = FFTW_ESTIMATE | (columns_aligned ? 0u : FFTW_UNALIGNED);
-  plane_forward_ =
-      fftw::Plan::RealToComplex2d(m_, m_, field_[0].data(), rho_k_.data(), plane_flags);
+  plane_forward_ = fftw::Plan::RealToComplex2d(m_, m_, row_stride_, field_[0].data(), rho_k_.data(),
+                                               plane_flags);
   // FFTW_DESTROY_INPUT is the default for c2r; the scratch spectrum is rebuilt every time.
-  plane_backward_ =
-      fftw::Plan::ComplexToReal2d(m_, m_, scratch_k_.data(), field_[0].data(), plane_flags);
+  plane_backward_ = fftw::Plan::ComplexToReal2d(m_, m_, row_stride_, scratch_k_.data(),
+                                                field_[0].data(), plane_flags);
   column_forward_ = fftw::Plan::ManyComplex1d(m_, column_block_, plane_complex, 1, rho_k_.data(),
                                               FFTW_FORWARD, column_flags);
   column_backward_ = fftw::Plan::ManyComplex1d(m_, column_block_, plane_complex, 1,
                                                scratch_k_.data(), FFTW_BACKWARD, column_flags);
+  if (rest != column_block_) {
+    column_forward_rest_ = fftw::Plan::ManyComplex1d(m_, rest, plane_complex, 1, rho_k_.data(),
+                                                     FFTW_FORWARD, column_flags);
+    column_backward_rest_ = fftw::Plan::ManyComplex1d(m_, rest, plane_complex, 1, scratch_k_.data(),
+                                                      FFTW_BACKWARD, column_flags);
+  }
   // ik operator: k = 2 pi n / L with n in (-M/2, M/2]; the Nyquist mode n = M/2 is its own
   // conjugate partner, so an odd derivative there must vanish for the transform to be real.
   k_derivative_.resize(m_);
@@ -432,9 +642,20 @@ void PppmCoulomb::Configure(const PppmParameters& parameters) {
     k_derivative_[i] = (2 * i == m_) ? 0.0 : 2.0 * kPi * s / box_.length;
   }
   ComputeInfluenceFunction();
-  plane_energy_.assign(m_, 0.0);
+  // Per column (y, z): the y and z derivative factors and the weight of the mode in E_mesh (the
+  // half spectrum stores n_z >= 0: interior n_z count twice, n_z = 0 and Nyquist once).
+  column_ky_.resize(columns);
+  column_kz_.resize(columns);
+  column_weight_.resize(columns);
+  for (int col = 0; col < columns; ++col) {
+    const int iy = col / mz_, iz = col % mz_;
+    column_ky_[col] = k_derivative_[iy];
+    column_kz_[col] = k_derivative_[iz];
+    column_weight_[col] = (iz == 0 || 2 * iz == m_) ? 1.0 : 2.0;
+  }
+  batch_energy_.assign(column_batches_, 0.0);
   first_.assign(static_cast<size_t>(n) * 3, 0);
-  weight_.assign(static_cast<size_t>(n) * 3 * p, 0.0);
+  offset_.assign(static_cast<size_t>(n) * 3, 0.0);
   bucket_start_.assign(static_cast<size_t>(m_) * m_ + 1, 0);
   bucket_cursor_.assign(static_cast<size_t>(m_) * m_, 0);
   bucket_order_.assign(n, 0);
@@ -503,7 +724,8 @@ double PppmCoulomb::ComputeForces(const Eigen::ArrayX3d& position, Eigen::ArrayX
   force.setZero(n, 3);
   const double real_energy = real_space_->AddForces(position, charge_, force);
   AssignCharges(position);
-  const double mesh_energy = SolveMesh();
+  const double mesh_energy = ForwardTransform();
+  for (int d = 0; d < 3; ++d) FieldComponent(d);
   InterpolateForces(force);
   const double alpha = parameters_.alpha;
   const double self_energy = -alpha / std::sqrt(kPi) * sum_q2_;
@@ -523,9 +745,8 @@ void PppmCoulomb::AssignCharges(const Eigen::ArrayX3d& position) {
   };
   // Stable counting sort by the first (x, y) mesh line of each stencil: the particles of one
   // x-plane bucket are contiguous and, within it, ordered by row, so consecutive particles write
-  // and read neighbouring mesh rows. Stencils, weights and charges are then stored in this order
-  // (slot s), so that the gather and the interpolation stream through them instead of jumping
-  // through N x 3p weights at random.
+  // and read neighbouring mesh rows. Stencils, offsets and charges are then stored in this order
+  // (slot s), so that spreading and interpolation stream through them.
   std::fill(bucket_start_.begin(), bucket_start_.end(), 0);
   for (int i = 0; i < n; ++i) {
     const int fx = wrap(pppm_detail::FirstPoint(p, position(i, 0) * scale));
@@ -539,57 +760,65 @@ void PppmCoulomb::AssignCharges(const Eigen::ArrayX3d& position) {
   for (int i = 0; i < n; ++i) bucket_order_[bucket_cursor_[line_of_[i]]++] = i;
 
   int* first = first_.data();
-  double* weight = weight_.data();
+  double* offset = offset_.data();
   const int* order = bucket_order_.data();
-#pragma omp parallel for schedule(static) num_threads(threads_)
-  for (int s = 0; s < n; ++s) {
-    const int i = order[s];
-    for (int d = 0; d < 3; ++d) {
-      first[3 * s + d] = wrap(pppm_detail::AssignmentWeights(
-          p, position(i, d) * scale, weight + (static_cast<size_t>(s) * 3 + d) * p));
-    }
-    sorted_charge_[s] = charge_[i];
-  }
-
-  // Each x-plane gathers from the p buckets whose stencils reach it (offset k uses weight k), in
-  // fixed order: no races and the same sums for any thread count.
+  const double half_order = 0.5 * p;
   double* rho = field_[0].data();
-  const size_t plane_size = static_cast<size_t>(m) * m, plane_stride = real_stride_;
-  const int* start = bucket_start_.data();
-  const double* q = sorted_charge_.data();
-#pragma omp parallel for schedule(static) num_threads(threads_)
-  for (int ix = 0; ix < m; ++ix) {
-    double* plane = rho + ix * plane_stride;
-    std::fill(plane, plane + plane_size, 0.0);
-    for (int k = 0; k < p; ++k) {
-      const int bucket = ix - k < 0 ? ix - k + m : ix - k;
-      for (int s = start[bucket * m]; s < start[(bucket + 1) * m]; ++s) {
-        const double* w = weight + static_cast<size_t>(s) * 3 * p;
-        const double qx = q[s] * w[k];
-        const int fy = first[3 * s + 1], fz = first[3 * s + 2];
-        for (int a = 0; a < p; ++a) {
-          const int iy = fy + a < m ? fy + a : fy + a - m;
-          const double qxy = qx * w[p + a];
-          double* line = plane + static_cast<size_t>(iy) * m;
-          if (fz + p <= m) {
-            for (int c = 0; c < p; ++c) line[fz + c] += qxy * w[2 * p + c];
-          } else {
-            for (int c = 0; c < p; ++c) {
-              const int iz = fz + c < m ? fz + c : fz + c - m;
-              line[iz] += qxy * w[2 * p + c];
-            }
-          }
-        }
+  const size_t plane_stride = real_stride_;
+  const int chunks = static_cast<int>(spread_chunk_.size()) - 1;
+  const SpreadArgs args{.mesh = m,
+                        .order = p,
+                        .row_stride = row_stride_,
+                        .plane_stride = real_stride_,
+                        .first = first,
+                        .offset = offset,
+                        .charge = sorted_charge_.data(),
+                        .rho = rho};
+#pragma omp parallel num_threads(threads_)
+  {
+#pragma omp for schedule(static)
+    for (int s = 0; s < n; ++s) {
+      const int i = order[s];
+      for (int d = 0; d < 3; ++d) {
+        const double t = position(i, d) * scale - half_order;  // as in FirstPoint
+        const double floor_t = std::floor(t);
+        first[3 * s + d] = wrap(static_cast<int>(floor_t) + 1);
+        offset[3 * s + d] = t - floor_t;
+      }
+      sorted_charge_[s] = charge_[i];
+    }
+#pragma omp for schedule(static)
+    for (int ix = 0; ix < m; ++ix) {
+      std::fill(rho + ix * plane_stride, rho + (ix + 1) * plane_stride, 0.0);
+    }
+    // Even chunks, then odd ones (see spread_chunk_); each chunk's particles in slot order.
+    for (int parity = 0; parity < 2; ++parity) {
+#pragma omp for schedule(dynamic, 1)
+      for (int c = parity; c < chunks; c += 2) {
+        SpreadCharges(args, bucket_start_[spread_chunk_[c] * m],
+                      bucket_start_[spread_chunk_[c + 1] * m]);
+      }
+    }
+    // The ghost points of every row back onto the points they repeat.
+#pragma omp for schedule(static)
+    for (int ix = 0; ix < m; ++ix) {
+      double* plane = rho + ix * plane_stride;
+      for (int iy = 0; iy < m; ++iy) {
+        double* row = plane + static_cast<size_t>(iy) * row_stride_;
+        for (int g = 0; g < kGhosts; ++g) row[g % m] += row[m + g];
       }
     }
   }
 }
 
-void PppmCoulomb::ForwardTransform() {
+double PppmCoulomb::ForwardTransform() {
   const int m = m_, plane_real = real_stride_, plane_complex = complex_stride_;
-  const int batches = m_ * mz_ / column_block_;
+  const int columns = m_ * mz_, block = column_block_, batches = column_batches_;
+  const size_t plane_modes = static_cast<size_t>(m_) * mz_;
   double* in = field_[0].data();
   fftw_complex* out = rho_k_.data();
+  const double* g = influence_.data();
+  const double* weight = column_weight_.data();
 #pragma omp parallel num_threads(threads_)
   {
 #pragma omp for schedule(static)
@@ -597,118 +826,105 @@ void PppmCoulomb::ForwardTransform() {
       plane_forward_.ExecuteR2c(in + static_cast<size_t>(ix) * plane_real,
                                 out + static_cast<size_t>(ix) * plane_complex);
     }
+    // Each batch of columns: the x transforms, then, while it is in cache, the influence
+    // function, E_mesh = (1 / 2V) sum_k G |Q^|^2 over the full spectrum, and Q^ *= G / V (once
+    // for the three field components).
 #pragma omp for schedule(static)
     for (int b = 0; b < batches; ++b) {
-      fftw_complex* column = out + static_cast<size_t>(b) * column_block_;
-      column_forward_.ExecuteDft(column, column);
+      const int first = b * block, count = std::min(block, columns - first);
+      fftw_complex* column = out + first;
+      (count == block ? column_forward_ : column_forward_rest_).ExecuteDft(column, column);
+      double e = 0.0;
+      for (int ix = 0; ix < m; ++ix) {
+        fftw_complex* c = out + static_cast<size_t>(ix) * plane_complex + first;
+        const double* gk = g + ix * plane_modes + first;
+        const double* w = weight + first;
+        for (int j = 0; j < count; ++j) {
+          e += w[j] * gk[j] * (c[j][0] * c[j][0] + c[j][1] * c[j][1]);
+          c[j][0] *= gk[j];
+          c[j][1] *= gk[j];
+        }
+      }
+      batch_energy_[b] = e;
     }
   }
+  double energy = 0.0;
+  for (int b = 0; b < batches; ++b) energy += batch_energy_[b];
+  return 0.5 * energy;
 }
 
-void PppmCoulomb::BackwardTransform(int component) {
+// E_a = c2r[(-i k_a) G Q^ / V]: one of three backward transforms (ik differentiation). Each
+// batch of columns gets its derivative and x transforms in one go, then the planes.
+void PppmCoulomb::FieldComponent(int d) {
   const int m = m_, plane_real = real_stride_, plane_complex = complex_stride_;
-  const int batches = m_ * mz_ / column_block_;
-  fftw_complex* in = scratch_k_.data();
-  double* out = field_[component].data();
+  const int columns = m_ * mz_, block = column_block_, batches = column_batches_;
+  const fftw_complex* rho_k = rho_k_.data();
+  fftw_complex* scratch = scratch_k_.data();
+  double* field = field_[d].data();
+  const double* kd = k_derivative_.data();
+  const double* kcol = d == 1 ? column_ky_.data() : column_kz_.data();
 #pragma omp parallel num_threads(threads_)
   {
 #pragma omp for schedule(static)
     for (int b = 0; b < batches; ++b) {
-      fftw_complex* column = in + static_cast<size_t>(b) * column_block_;
-      column_backward_.ExecuteDft(column, column);
+      const int first = b * block, count = std::min(block, columns - first);
+      for (int ix = 0; ix < m; ++ix) {
+        const size_t offset = static_cast<size_t>(ix) * plane_complex + first;
+        const fftw_complex* c = rho_k + offset;
+        fftw_complex* o = scratch + offset;
+        if (d == 0) {
+          const double k = kd[ix];
+          for (int j = 0; j < count; ++j) {
+            o[j][0] = k * c[j][1];  // (-i k)(re + i im) = k im - i k re
+            o[j][1] = -k * c[j][0];
+          }
+        } else {
+          const double* k = kcol + first;
+          for (int j = 0; j < count; ++j) {
+            o[j][0] = k[j] * c[j][1];
+            o[j][1] = -k[j] * c[j][0];
+          }
+        }
+      }
+      fftw_complex* column = scratch + first;
+      (count == block ? column_backward_ : column_backward_rest_).ExecuteDft(column, column);
     }
 #pragma omp for schedule(static)
     for (int ix = 0; ix < m; ++ix) {
-      plane_backward_.ExecuteC2r(in + static_cast<size_t>(ix) * plane_complex,
-                                 out + static_cast<size_t>(ix) * plane_real);
-    }
-  }
-}
-
-double PppmCoulomb::SolveMesh() {
-  ForwardTransform();  // field_[0] (charge mesh) -> rho_k_
-  const int m = m_, mz = mz_;
-  const size_t stride = complex_stride_;
-  fftw_complex* rho_k = rho_k_.data();
-  const double* g = influence_.data();
-  // E_mesh = (1 / 2V) sum_k G |Q^|^2 over the full spectrum; the half spectrum stores n_z >= 0,
-  // so interior n_z planes count twice (their -n_z partners), n_z = 0 and Nyquist once. The
-  // spectrum is then multiplied by G / V once for the three field components.
-#pragma omp parallel for schedule(static) num_threads(threads_)
-  for (int ix = 0; ix < m; ++ix) {
-    double e = 0.0;
-    for (int iy = 0; iy < m; ++iy) {
-      const size_t row = ix * stride + iy * mz;
-      const double* g_row = g + (static_cast<size_t>(ix) * m + iy) * mz;
-      for (int iz = 0; iz < mz; ++iz) {
-        const double weight = (iz == 0 || 2 * iz == m) ? 1.0 : 2.0;
-        double* c = rho_k[row + iz];
-        const double gk = g_row[iz];
-        e += weight * gk * (c[0] * c[0] + c[1] * c[1]);
-        c[0] *= gk;
-        c[1] *= gk;
-      }
-    }
-    plane_energy_[ix] = e;
-  }
-  double energy = 0.0;
-  for (int ix = 0; ix < m; ++ix) energy += plane_energy_[ix];
-
-  // E_a = c2r[(-i k_a) G Q^ / V]: three backward transforms (ik differentiation).
-  const double* kd = k_derivative_.data();
-  fftw_complex* out = scratch_k_.data();
-  for (int d = 0; d < 3; ++d) {
-#pragma omp parallel for schedule(static) num_threads(threads_)
-    for (int ix = 0; ix < m; ++ix) {
+      double* plane = field + static_cast<size_t>(ix) * plane_real;
+      plane_backward_.ExecuteC2r(scratch + static_cast<size_t>(ix) * plane_complex, plane);
+      // Ghost points: the periodic images the interpolation stencils read past the row end.
       for (int iy = 0; iy < m; ++iy) {
-        const size_t row = ix * stride + iy * mz;
-        for (int iz = 0; iz < mz; ++iz) {
-          const double k = d == 0 ? kd[ix] : (d == 1 ? kd[iy] : kd[iz]);
-          const double* c = rho_k[row + iz];
-          out[row + iz][0] = k * c[1];  // (-i k)(re + i im) = k im - i k re
-          out[row + iz][1] = -k * c[0];
-        }
+        double* row = plane + static_cast<size_t>(iy) * row_stride_;
+        for (int g = 0; g < kGhosts; ++g) row[m + g] = row[g % m];
       }
     }
-    BackwardTransform(d);
   }
-  return 0.5 * energy;
 }
 
 void PppmCoulomb::InterpolateForces(Eigen::ArrayX3d& force) const {
   const int n = static_cast<int>(force.rows());
-  const int p = parameters_.order, m = m_;
-  const size_t plane_stride = real_stride_;
-  const double* ex = field_[0].data();
-  const double* ey = field_[1].data();
-  const double* ez = field_[2].data();
+  const InterpolateArgs args{.mesh = m_,
+                             .order = parameters_.order,
+                             .row_stride = row_stride_,
+                             .plane_stride = real_stride_,
+                             .first = first_.data(),
+                             .offset = offset_.data(),
+                             .charge = sorted_charge_.data(),
+                             .order_of_slot = bucket_order_.data(),
+                             .ex = field_[0].data(),
+                             .ey = field_[1].data(),
+                             .ez = field_[2].data(),
+                             .fx = &force(0, 0),
+                             .fy = &force(0, 1),
+                             .fz = &force(0, 2)};
   // In slot order (see AssignCharges): consecutive particles read the same few mesh rows of the
-  // three fields, which stay in cache.
-  const int* order = bucket_order_.data();
+  // three fields, which stay in cache. Each particle's force is its own: any split is fine.
+  constexpr int kBlock = 256;
+  const int blocks = (n + kBlock - 1) / kBlock;
 #pragma omp parallel for schedule(static) num_threads(threads_)
-  for (int s = 0; s < n; ++s) {
-    const double* w = weight_.data() + static_cast<size_t>(s) * 3 * p;
-    const int fx = first_[3 * s], fy = first_[3 * s + 1], fz = first_[3 * s + 2];
-    double sx = 0.0, sy = 0.0, sz = 0.0;
-    for (int a = 0; a < p; ++a) {
-      const int ix = fx + a < m ? fx + a : fx + a - m;
-      for (int b = 0; b < p; ++b) {
-        const int iy = fy + b < m ? fy + b : fy + b - m;
-        const double wab = w[a] * w[p + b];
-        const size_t row = ix * plane_stride + static_cast<size_t>(iy) * m;
-        for (int c = 0; c < p; ++c) {
-          const int iz = fz + c < m ? fz + c : fz + c - m;
-          const double wt = wab * w[2 * p + c];
-          sx += wt * ex[row + iz];
-          sy += wt * ey[row + iz];
-          sz += wt * ez[row + iz];
-        }
-      }
-    }
-    const int i = order[s];
-    force(i, 0) += sorted_charge_[s] * sx;
-    force(i, 1) += sorted_charge_[s] * sy;
-    force(i, 2) += sorted_charge_[s] * sz;
+  for (int b = 0; b < blocks; ++b) {
+    InterpolateFields(args, b * kBlock, std::min(n, (b + 1) * kBlock));
   }
 }
 

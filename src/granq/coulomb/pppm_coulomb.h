@@ -84,6 +84,20 @@ double AliasSum(int order, double x);
 // B-spline weights of a particle at mesh coordinate u (in units of h): fills w[0..p-1] for the
 // mesh points first, first + 1, ..., first + p - 1 and returns first (not wrapped).
 int AssignmentWeights(int order, double u, double* w);
+// The weights as polynomials of degree p - 1 in the fractional offset f = t - floor t,
+// t = u - p/2: lane k of c[d] is the coefficient of f^d in the weight of point first + k (lanes
+// p..7 zero), so that all weights of an axis come from one 8-wide Horner evaluation.
+inline constexpr int kWeightLanes = 8;
+struct WeightTable {
+  alignas(64) double c[kPppmMaxOrder][kWeightLanes];
+};
+const WeightTable& WeightTableOf(int order);
+inline void EvaluateWeights(const WeightTable& t, int order, double f, double* w) {
+  for (int l = 0; l < kWeightLanes; ++l) w[l] = t.c[order - 1][l];
+  for (int d = order - 2; d >= 0; --d) {
+    for (int l = 0; l < kWeightLanes; ++l) w[l] = w[l] * f + t.c[d][l];
+  }
+}
 // DH's functional Q = (1/V) sum_k Q_k (units 1 / length) behind PppmMeshError.
 double ErrorFunctionalOf(double length, int mesh, int order, double alpha);
 }  // namespace pppm_detail
@@ -112,10 +126,12 @@ class PppmCoulomb final : public CoulombSolver {
   void Configure(const PppmParameters& parameters);
   void ComputeInfluenceFunction();
   void AssignCharges(const Eigen::ArrayX3d& position);
-  double SolveMesh();       // FFTs and k-space work; returns E_mesh and leaves the field in field_
-  void ForwardTransform();  // field_[0] -> rho_k_
-  void BackwardTransform(int component);  // scratch_k_ (destroyed) -> field_[component]
+  // The phases of ComputeForces after the real-space sum, in order.
+  double ForwardTransform();           // charge mesh field_[0] -> G rho_k_ / V; returns E_mesh
+  void FieldComponent(int component);  // -i k_a rho_k_ -> field_[component] (3 per step)
   void InterpolateForces(Eigen::ArrayX3d& force) const;
+  // Runs the phases one by one for the kernel benchmarks (tests/benchmarks/kernel_benchmark.cc).
+  friend struct PppmPhaseAccess;
 
   PeriodicBox box_;
   Eigen::ArrayXd charge_;
@@ -128,27 +144,37 @@ class PppmCoulomb final : public CoulombSolver {
   double background_tail_ = 0.0;    // background term restricted to r < r_c (constant)
   std::unique_ptr<EwaldRealSpace> real_space_;
 
-  // Mesh: M x M x M real arrays, x slowest (row-major, FFTW's layout), and the r2c half spectrum
-  // M x M x (M/2 + 1), with padded x-plane strides. field_[0] doubles as the charge mesh (the r2c
-  // input is not needed after the forward transform).
+  // Mesh: M x M x M real arrays, x slowest, and the r2c half spectrum M x M x (M/2 + 1), with
+  // padded x-plane strides. Real rows have kGhosts extra points that repeat the first ones
+  // (periodic images), so that a stencil row is always 8 consecutive doubles: charges are spread
+  // into them and folded back, fields are copied out to them after the inverse transform.
+  // field_[0] doubles as the charge mesh (the r2c input is not needed after the forward
+  // transform).
+  static constexpr int kGhosts = pppm_detail::kWeightLanes - 1;
   int m_ = 0, mz_ = 0;                        // M and M/2 + 1
-  int real_stride_ = 0, complex_stride_ = 0;  // x-plane strides, >= M^2 and M (M/2 + 1)
+  int row_stride_ = 0;                        // M + kGhosts, rounded up
+  int real_stride_ = 0, complex_stride_ = 0;  // x-plane strides, >= M row_stride_, M (M/2 + 1)
+  std::vector<int> spread_chunk_;             // first x-plane of each spreading chunk, then M
   fftw::RealBuffer field_[3];
   fftw::ComplexBuffer rho_k_, scratch_k_;
   // The 3D transforms as M independent 2D plane transforms (y, z) and M*mz / block independent
   // batches of 1D transforms along x, run in parallel: every plane and batch uses the same plan
   // whichever thread runs it, so the result does not depend on the thread count.
   fftw::Plan plane_forward_, plane_backward_, column_forward_, column_backward_;
-  int column_block_ = 0;              // columns (consecutive (y, z) indices) per batch
-  std::vector<double> influence_;     // G(k) / V on the half spectrum
+  fftw::Plan column_forward_rest_, column_backward_rest_;  // for a shorter last batch
+  static constexpr int kColumnBlock = 32;
+  int column_block_ = 0;    // columns (consecutive (y, z) indices) per batch
+  int column_batches_ = 0;  // batches, the last one possibly shorter
+  std::vector<double> column_ky_, column_kz_, column_weight_;  // per column (y, z)
+  std::vector<double> batch_energy_;                           // per-batch partial sums of E_mesh
+  std::vector<double> influence_;                              // G(k) / V on the half spectrum
   std::vector<double> k_derivative_;  // k of the ik operator per mesh index, 0 at Nyquist
-  std::vector<double> plane_energy_;  // per-x-plane partial sums of E_mesh
 
   // Per-particle stencils in slot order (particles sorted by their first mesh line, see
   // AssignCharges), reused by assignment and interpolation: first mesh index per axis (wrapped
-  // into [0, M)), p weights per axis, and the charge.
+  // into [0, M)), the fractional offset per axis the weights are computed from, and the charge.
   std::vector<int> first_;      // N x 3
-  std::vector<double> weight_;  // N x 3 x p
+  std::vector<double> offset_;  // N x 3
   std::vector<double> sorted_charge_;
   std::vector<int> line_of_;                       // per particle: first x * M + first y (sort key)
   std::vector<int> bucket_start_, bucket_cursor_;  // M^2 + 1 line offsets, write cursors

@@ -1,0 +1,460 @@
+// The pair loops of EwaldRealSpace, included by ewald_real_space.cc once per instruction set
+// (inside namespaces isa_v4, isa_v3, isa_default, the first two under #pragma GCC target), so
+// that every helper is compiled, and inlined, for that instruction set. GRANQ_RS_AVX512 selects
+// the AVX-512 mask/compress loops; the scalar loops beside them pack the same pairs in the same
+// order with the same arithmetic, so every variant gives the same bits (no FMA contraction in
+// the engine, IEEE sqrt and division).
+//
+// Not a header: no include guard, no includes (ewald_real_space.cc has them).
+
+// exp(y), y <= 0: y = n ln2 + r with |r| <= ln2 / 2 (Cody & Waite: ln2 split so that n * hi is
+// exact), exp(r) by its Taylor polynomial to r^12 (truncation < 2e-16 relative), times 2^n built
+// in the exponent bits. y is clamped at -708 so that 2^n stays normal.
+[[gnu::always_inline]] inline double ExpNeg(double y) {
+  constexpr double kLog2e = 1.4426950408889634074;
+  constexpr double kLn2Hi = 6.93147180369123816490e-01;  // 0x3fe62e42fee00000
+  constexpr double kLn2Lo = 1.90821492927058770002e-10;
+  constexpr double kShifter = 6755399441055744.0;  // 1.5 * 2^52: adding it rounds to an integer
+  y = y < -708.0 ? -708.0 : y;
+  const double shifted = y * kLog2e + kShifter;
+  const double n = shifted - kShifter;
+  const double r = (y - n * kLn2Hi) - n * kLn2Lo;
+  double p = 1.0 / 479001600.0;  // 1/12!
+  p = p * r + 1.0 / 39916800.0;
+  p = p * r + 1.0 / 3628800.0;
+  p = p * r + 1.0 / 362880.0;
+  p = p * r + 1.0 / 40320.0;
+  p = p * r + 1.0 / 5040.0;
+  p = p * r + 1.0 / 720.0;
+  p = p * r + 1.0 / 120.0;
+  p = p * r + 1.0 / 24.0;
+  p = p * r + 1.0 / 6.0;
+  p = p * r + 0.5;
+  p = p * r + 1.0;
+  p = p * r + 1.0;
+  // The low bits of `shifted` hold n + 2^51; n + 1023 in the exponent field is 2^n.
+  const int64_t bits = std::bit_cast<int64_t>(shifted) - std::bit_cast<int64_t>(kShifter);
+  return p * std::bit_cast<double>((bits + 1023) << 52);
+}
+
+// Horner's rule for erfcx(x) / t (kErfcPoly), written out: the vectoriser takes no inner loops.
+template <int kDegree>
+[[gnu::always_inline]] inline double Horner(double t) {
+  if constexpr (kDegree == 0) {
+    return kErfcPoly[0];
+  } else {
+    return Horner<kDegree - 1>(t) * t + kErfcPoly[kDegree];
+  }
+}
+
+// erfc(x), x >= 0 (see ewald_detail::Erfc).
+[[gnu::always_inline]] inline double ErfcOf(double x, double exp_minus_x2) {
+  const double t = 1.0 / (1.0 + kErfcP * x);
+  return t * Horner<kErfcDegree>(t) * exp_minus_x2;
+}
+
+// Pair terms of `count` packed pairs from s (count = kLanes unless kTail) into the lanes; the pair
+// force on i is also left in the buffer (px, py, pz) for the partner's reaction.
+template <bool kTail>
+[[gnu::always_inline]] inline void PairTerms(const Context& k, PairBuffer& b, int s, int count,
+                                             double qi, Lanes& acc) {
+  const double alpha = k.alpha, c = k.two_alpha_over_sqrt_pi;
+  const double* __restrict dx = b.dx.data() + s;
+  const double* __restrict dy = b.dy.data() + s;
+  const double* __restrict dz = b.dz.data() + s;
+  const double* __restrict r2 = b.r2.data() + s;
+  const double* __restrict qj = b.q.data() + s;
+  double* __restrict px = b.px.data() + s;
+  double* __restrict py = b.py.data() + s;
+  double* __restrict pz = b.pz.data() + s;
+  const int lanes = kTail ? count : kLanes;
+#pragma omp simd
+  for (int l = 0; l < lanes; ++l) {
+    const double r = std::sqrt(r2[l]);
+    const double inv_r = 1.0 / r;
+    const double x = alpha * r;
+    const double g = ExpNeg(-(x * x));
+    const double erfc_over_r = ErfcOf(x, g) * inv_r;
+    const double qq = qi * qj[l];
+    const double scalar = qq * (erfc_over_r + c * g) * (inv_r * inv_r);
+    const double fx = scalar * dx[l], fy = scalar * dy[l], fz = scalar * dz[l];
+    px[l] = fx;
+    py[l] = fy;
+    pz[l] = fz;
+    acc.fx[l] += fx;
+    acc.fy[l] += fy;
+    acc.fz[l] += fz;
+    acc.e[l] += qq * erfc_over_r;
+  }
+}
+
+// All `count` packed pairs: full blocks, then the last partial block into lanes 0..
+[[gnu::always_inline]] inline void AllPairTerms(const Context& k, PairBuffer& b, int count,
+                                                double qi, Lanes& acc) {
+  const int full = count - count % kLanes;
+  for (int s = 0; s < full; s += kLanes) PairTerms<false>(k, b, s, kLanes, qi, acc);
+  PairTerms<true>(k, b, full, count - full, qi, acc);
+}
+
+[[gnu::always_inline]] inline double LaneSum(const double* v) {
+  return ((v[0] + v[1]) + (v[2] + v[3])) + ((v[4] + v[5]) + (v[6] + v[7]));
+}
+
+// The particle's own sums (slot a): force added, energy stored.
+[[gnu::always_inline]] inline void Store(const Context& k, const Lanes& acc, int a) {
+  k.fx[a] += LaneSum(acc.fx);
+  k.fy[a] += LaneSum(acc.fy);
+  k.fz[a] += LaneSum(acc.fz);
+  k.energy[a] = LaneSum(acc.e);
+}
+
+// ---- Fast path: the neighbour list of one cell ------------------------------------------------
+//
+// The cell's own particles and then its forward neighbours within r_c of the cell's box are
+// copied, with their periodic shifts applied, into the thread's list; each particle of the cell
+// then packs its partners from the list (those after it), runs the pair function over them and
+// leaves the reactions in the list's accumulators, which go to the partners' slots at the end.
+
+// Appends the candidates of a segment that lie within r_c of the box [lo, hi] to the list.
+[[gnu::always_inline]] inline int AppendNear(const Context& k, const Segment& s, const double* lo,
+                                             const double* hi, PairBuffer& b, int count) {
+  const double near2 = k.near2;
+  double* __restrict lx = b.lx.data();
+  double* __restrict ly = b.ly.data();
+  double* __restrict lz = b.lz.data();
+  double* __restrict lq = b.lq.data();
+  int64_t* __restrict ls = b.lslot.data();
+#if GRANQ_RS_AVX512
+  const __m512d sx = _mm512_set1_pd(s.sx), sy = _mm512_set1_pd(s.sy), sz = _mm512_set1_pd(s.sz);
+  const __m512d lo_x = _mm512_set1_pd(lo[0]), lo_y = _mm512_set1_pd(lo[1]),
+                lo_z = _mm512_set1_pd(lo[2]);
+  const __m512d hi_x = _mm512_set1_pd(hi[0]), hi_y = _mm512_set1_pd(hi[1]),
+                hi_z = _mm512_set1_pd(hi[2]);
+  const __m512d zero = _mm512_setzero_pd(), vnear2 = _mm512_set1_pd(near2);
+  const __m512i iota = _mm512_set_epi64(7, 6, 5, 4, 3, 2, 1, 0);
+  auto gap = [&](__m512d v, __m512d l, __m512d h) {
+    return _mm512_mask_max_pd(
+        zero, 0xFF, _mm512_mask_max_pd(zero, 0xFF, _mm512_sub_pd(l, v), _mm512_sub_pd(v, h)), zero);
+  };
+  for (int j = s.begin; j < s.end; j += kLanes) {
+    const int left = s.end - j;
+    const __mmask8 valid = left >= kLanes ? 0xFF : static_cast<__mmask8>((1u << left) - 1);
+    const __m512d x = _mm512_add_pd(_mm512_maskz_loadu_pd(valid, k.x + j), sx);
+    const __m512d y = _mm512_add_pd(_mm512_maskz_loadu_pd(valid, k.y + j), sy);
+    const __m512d z = _mm512_add_pd(_mm512_maskz_loadu_pd(valid, k.z + j), sz);
+    const __m512d gx = gap(x, lo_x, hi_x), gy = gap(y, lo_y, hi_y), gz = gap(z, lo_z, hi_z);
+    const __m512d d2 = _mm512_add_pd(_mm512_add_pd(_mm512_mul_pd(gx, gx), _mm512_mul_pd(gy, gy)),
+                                     _mm512_mul_pd(gz, gz));
+    const __mmask8 in = _mm512_mask_cmp_pd_mask(valid, d2, vnear2, _CMP_LT_OQ);
+    _mm512_storeu_pd(lx + count, _mm512_maskz_compress_pd(in, x));
+    _mm512_storeu_pd(ly + count, _mm512_maskz_compress_pd(in, y));
+    _mm512_storeu_pd(lz + count, _mm512_maskz_compress_pd(in, z));
+    _mm512_storeu_pd(lq + count,
+                     _mm512_maskz_compress_pd(in, _mm512_maskz_loadu_pd(valid, k.q + j)));
+    _mm512_storeu_si512(
+        ls + count, _mm512_maskz_compress_epi64(in, _mm512_add_epi64(_mm512_set1_epi64(j), iota)));
+    count += __builtin_popcount(in);
+  }
+#else
+  auto gap = [](double v, double l, double h) {
+    const double a = l - v, c = v - h;
+    const double m = a > c ? a : c;
+    return m > 0.0 ? m : 0.0;
+  };
+  for (int j = s.begin; j < s.end; ++j) {
+    const double x = k.x[j] + s.sx, y = k.y[j] + s.sy, z = k.z[j] + s.sz;
+    const double gx = gap(x, lo[0], hi[0]), gy = gap(y, lo[1], hi[1]), gz = gap(z, lo[2], hi[2]);
+    const double d2 = (gx * gx + gy * gy) + gz * gz;
+    lx[count] = x;
+    ly[count] = y;
+    lz[count] = z;
+    lq[count] = k.q[j];
+    ls[count] = j;
+    count += d2 < near2;
+  }
+#endif
+  return count;
+}
+
+// Packs the list entries [from, to) with 0 < r^2 < r_c^2 from (xi, yi, zi), entry index kept.
+[[gnu::always_inline]] inline int PackFromList(const Context& k, PairBuffer& b, int from, int to,
+                                               double xi, double yi, double zi) {
+  const double* __restrict lx = b.lx.data();
+  const double* __restrict ly = b.ly.data();
+  const double* __restrict lz = b.lz.data();
+  const double* __restrict lq = b.lq.data();
+  double* __restrict bx = b.dx.data();
+  double* __restrict by = b.dy.data();
+  double* __restrict bz = b.dz.data();
+  double* __restrict br2 = b.r2.data();
+  double* __restrict bq = b.q.data();
+  int64_t* __restrict bi = b.index.data();
+  int count = 0;
+#if GRANQ_RS_AVX512
+  const __m512d rc2 = _mm512_set1_pd(k.cutoff2), zero = _mm512_setzero_pd();
+  const __m512d vxi = _mm512_set1_pd(xi), vyi = _mm512_set1_pd(yi), vzi = _mm512_set1_pd(zi);
+  const __m512i iota = _mm512_set_epi64(7, 6, 5, 4, 3, 2, 1, 0);
+  for (int e = from; e < to; e += kLanes) {
+    const int left = to - e;
+    const __mmask8 valid = left >= kLanes ? 0xFF : static_cast<__mmask8>((1u << left) - 1);
+    const __m512d dx = _mm512_sub_pd(vxi, _mm512_maskz_loadu_pd(valid, lx + e));
+    const __m512d dy = _mm512_sub_pd(vyi, _mm512_maskz_loadu_pd(valid, ly + e));
+    const __m512d dz = _mm512_sub_pd(vzi, _mm512_maskz_loadu_pd(valid, lz + e));
+    const __m512d r2 = _mm512_add_pd(_mm512_add_pd(_mm512_mul_pd(dx, dx), _mm512_mul_pd(dy, dy)),
+                                     _mm512_mul_pd(dz, dz));
+    const __mmask8 in = _mm512_mask_cmp_pd_mask(_mm512_mask_cmp_pd_mask(valid, r2, rc2, _CMP_LT_OQ),
+                                                r2, zero, _CMP_GT_OQ);
+    _mm512_storeu_pd(bx + count, _mm512_maskz_compress_pd(in, dx));
+    _mm512_storeu_pd(by + count, _mm512_maskz_compress_pd(in, dy));
+    _mm512_storeu_pd(bz + count, _mm512_maskz_compress_pd(in, dz));
+    _mm512_storeu_pd(br2 + count, _mm512_maskz_compress_pd(in, r2));
+    _mm512_storeu_pd(bq + count,
+                     _mm512_maskz_compress_pd(in, _mm512_maskz_loadu_pd(valid, lq + e)));
+    _mm512_storeu_si512(
+        bi + count, _mm512_maskz_compress_epi64(in, _mm512_add_epi64(_mm512_set1_epi64(e), iota)));
+    b.chunk_mask[(e - from) / kLanes] = in;
+    count += __builtin_popcount(in);
+  }
+#else
+  const double cutoff2 = k.cutoff2;
+  for (int e = from; e < to; ++e) {
+    const double dx = xi - lx[e], dy = yi - ly[e], dz = zi - lz[e];
+    const double r2 = (dx * dx + dy * dy) + dz * dz;
+    bx[count] = dx;
+    by[count] = dy;
+    bz[count] = dz;
+    br2[count] = r2;
+    bq[count] = lq[e];
+    bi[count] = e;
+    count += (r2 < cutoff2) & (r2 > 0.0);
+  }
+#endif
+  return count;
+}
+
+// Cell c by its list; false (nothing done) if the list would not fit.
+[[gnu::always_inline]] inline bool ListCell(const Context& k, int c, const Segment* seg,
+                                            int segments, PairBuffer& b, int own_begin,
+                                            int own_end) {
+  const int begin = k.cell_start[c], end = k.cell_start[c + 1];
+  int total = end - begin;
+  for (int s = 0; s < segments; ++s) total += seg[s].end - seg[s].begin;
+  if (total > kListCapacity) return false;
+  // The cell's box, widened by a rounding margin so that no pair within r_c is dropped.
+  const int m = k.m;
+  const int cell[3] = {c % m, (c / m) % m, c / (m * m)};
+  double lo[3], hi[3];
+  for (int d = 0; d < 3; ++d) {
+    lo[d] = cell[d] * k.cell_side - k.margin;
+    hi[d] = (cell[d] + 1) * k.cell_side + k.margin;
+  }
+  int size = 0;
+  for (int j = begin; j < end; ++j, ++size) {
+    b.lx[size] = k.x[j];
+    b.ly[size] = k.y[j];
+    b.lz[size] = k.z[j];
+    b.lq[size] = k.q[j];
+    b.lslot[size] = j;
+  }
+  // List entries [run_end[s - 1], run_end[s]) come from segment s - 1 (run 0: the cell), whose
+  // slots are all in this slab or all in the next.
+  int run_end[kMaxSegments + 1];
+  bool run_own[kMaxSegments + 1];
+  run_end[0] = size;
+  run_own[0] = true;
+  for (int s = 0; s < segments; ++s) {
+    size = AppendNear(k, seg[s], lo, hi, b, size);
+    run_end[s + 1] = size;
+    run_own[s + 1] = seg[s].begin >= own_begin && seg[s].begin < own_end;
+  }
+  double* __restrict lfx = b.lfx.data();
+  double* __restrict lfy = b.lfy.data();
+  double* __restrict lfz = b.lfz.data();
+  std::fill(lfx, lfx + size, 0.0);
+  std::fill(lfy, lfy + size, 0.0);
+  std::fill(lfz, lfz + size, 0.0);
+  for (int a = begin; a < end; ++a) {
+    const int from = a - begin + 1;
+    const int count = PackFromList(k, b, from, size, k.x[a], k.y[a], k.z[a]);
+    Lanes acc{};
+    AllPairTerms(k, b, count, k.q[a], acc);
+#if GRANQ_RS_AVX512
+    // Each list chunk of the pack gets its packed reactions back in place (expand), so the
+    // accumulators are updated in order with plain vector loads and stores.
+    const double* px = b.px.data();
+    const double* py = b.py.data();
+    const double* pz = b.pz.data();
+    int offset = 0;
+    for (int e = from, chunk = 0; e < size; e += kLanes, ++chunk) {
+      const __mmask8 in = b.chunk_mask[chunk];
+      if (in == 0) continue;
+      auto update = [&](double* lf, const double* p) {
+        const __m512d v = _mm512_maskz_expand_pd(in, _mm512_loadu_pd(p + offset));
+        _mm512_mask_storeu_pd(lf + e, in, _mm512_sub_pd(_mm512_maskz_loadu_pd(in, lf + e), v));
+      };
+      update(lfx, px);
+      update(lfy, py);
+      update(lfz, pz);
+      offset += __builtin_popcount(in);
+    }
+#else
+    for (int l = 0; l < count; ++l) {
+      const int64_t e = b.index[l];
+      lfx[e] -= b.px[l];
+      lfy[e] -= b.py[l];
+      lfz[e] -= b.pz[l];
+    }
+#endif
+    Store(k, acc, a);
+  }
+  // The gathered reactions to their slots (distinct within a cell's list).
+  for (int r = 0; r <= segments; ++r) {
+    double* tx = run_own[r] ? k.fx : k.gx;
+    double* ty = run_own[r] ? k.fy : k.gy;
+    double* tz = run_own[r] ? k.fz : k.gz;
+    const int first = r == 0 ? 0 : run_end[r - 1];
+#if GRANQ_RS_AVX512
+    for (int e = first; e < run_end[r]; e += kLanes) {
+      const int left = run_end[r] - e;
+      const __mmask8 valid = left >= kLanes ? 0xFF : static_cast<__mmask8>((1u << left) - 1);
+      const __m512i slot = _mm512_maskz_loadu_epi64(valid, b.lslot.data() + e);
+      const __m512d zero = _mm512_setzero_pd();
+      auto add = [&](double* t, const double* lf) {
+        const __m512d v = _mm512_mask_i64gather_pd(zero, valid, slot, t, 8);
+        _mm512_mask_i64scatter_pd(t, valid, slot, _mm512_add_pd(v, _mm512_loadu_pd(lf + e)), 8);
+      };
+      add(tx, lfx);
+      add(ty, lfy);
+      add(tz, lfz);
+    }
+#else
+    for (int e = first; e < run_end[r]; ++e) {
+      const int64_t j = b.lslot[e];
+      tx[j] += lfx[e];
+      ty[j] += lfy[e];
+      tz[j] += lfz[e];
+    }
+#endif
+  }
+  return true;
+}
+
+// ---- Direct path: rows straight from the sorted arrays ---------------------------------------
+//
+// For cells whose list would not fit (strong clustering) and for all pairs by minimum image:
+// candidates filtered row by row into the packed buffer, flushed through the pair function when
+// full, reactions straight into the partners' slots.
+
+// The partners' reactions for packed pairs [s, s + count): into f for partners in
+// [own_begin, own_end) (the slab being processed), into g otherwise (the next slab, which no
+// other task writes to g).
+[[gnu::always_inline]] inline void Reactions(const Context& k, const PairBuffer& b, int s,
+                                             int count, int own_begin, int own_end) {
+  for (int l = s; l < s + count; ++l) {
+    const int j = static_cast<int>(b.index[l]);
+    const bool own = j >= own_begin && j < own_end;
+    (own ? k.fx : k.gx)[j] -= b.px[l];
+    (own ? k.fy : k.gy)[j] -= b.py[l];
+    (own ? k.fz : k.gz)[j] -= b.pz[l];
+  }
+}
+
+// Runs the complete blocks of packed pairs and moves the rest (< kLanes) to the front. With
+// own_end < 0 there are no reactions (every pair is seen from both ends).
+[[gnu::always_inline]] inline int Flush(const Context& k, PairBuffer& b, int count, double qi,
+                                        Lanes& acc, int own_begin, int own_end) {
+  const int full = count - count % kLanes;
+  for (int s = 0; s < full; s += kLanes) {
+    PairTerms<false>(k, b, s, kLanes, qi, acc);
+    if (own_end >= 0) Reactions(k, b, s, kLanes, own_begin, own_end);
+  }
+  for (int s = full; s < count; ++s) {
+    b.dx[s - full] = b.dx[s];
+    b.dy[s - full] = b.dy[s];
+    b.dz[s - full] = b.dz[s];
+    b.r2[s - full] = b.r2[s];
+    b.q[s - full] = b.q[s];
+    b.index[s - full] = b.index[s];
+  }
+  return count - full;
+}
+
+// Candidates of one segment with 0 < r^2 < r_c^2 into the packed buffer (partner slot kept).
+template <bool kMinimumImage>
+[[gnu::always_inline]] inline int PackSegment(const Context& k, const Segment& s, double xi,
+                                              double yi, double zi, double qi, PairBuffer& b,
+                                              int count, Lanes& acc, int own_begin, int own_end) {
+  const double cutoff2 = k.cutoff2, length = k.length, half = 0.5 * k.length;
+  auto nearest = [&](double d) {
+    if (!kMinimumImage) return d;
+    d -= length * static_cast<double>(d > half);
+    d += length * static_cast<double>(d < -half);
+    return d;
+  };
+  for (int j = s.begin; j < s.end; ++j) {
+    const double dx = nearest(xi - (k.x[j] + s.sx));
+    const double dy = nearest(yi - (k.y[j] + s.sy));
+    const double dz = nearest(zi - (k.z[j] + s.sz));
+    const double r2 = (dx * dx + dy * dy) + dz * dz;
+    b.dx[count] = dx;
+    b.dy[count] = dy;
+    b.dz[count] = dz;
+    b.r2[count] = r2;
+    b.q[count] = k.q[j];
+    b.index[count] = j;
+    count += (r2 < cutoff2) & (r2 > 0.0);
+    if (count >= kCapacity) count = Flush(k, b, count, qi, acc, own_begin, own_end);
+  }
+  return count;
+}
+
+// Cell c row by row.
+[[gnu::always_inline]] inline void DirectCell(const Context& k, int c, const Segment* seg,
+                                              int segments, PairBuffer& b, int own_begin,
+                                              int own_end) {
+  const int begin = k.cell_start[c], end = k.cell_start[c + 1];
+  for (int a = begin; a < end; ++a) {
+    Lanes acc{};
+    const double qi = k.q[a], xi = k.x[a], yi = k.y[a], zi = k.z[a];
+    const Segment home{a + 1, end, 0.0, 0.0, 0.0};
+    int count = PackSegment<false>(k, home, xi, yi, zi, qi, b, 0, acc, own_begin, own_end);
+    for (int s = 0; s < segments; ++s) {
+      count = PackSegment<false>(k, seg[s], xi, yi, zi, qi, b, count, acc, own_begin, own_end);
+    }
+    count = Flush(k, b, count, qi, acc, own_begin, own_end);
+    PairTerms<true>(k, b, 0, count, qi, acc);
+    Reactions(k, b, 0, count, own_begin, own_end);
+    Store(k, acc, a);
+  }
+}
+
+// Particle a against every other by minimum image (fewer than 3 cells per side).
+[[gnu::always_inline]] inline void AllPairsOf(const Context& k, int a, PairBuffer& b) {
+  Lanes acc{};
+  const Segment all{0, k.n, 0.0, 0.0, 0.0};
+  const double qi = k.q[a];
+  int count = PackSegment<true>(k, all, k.x[a], k.y[a], k.z[a], qi, b, 0, acc, 0, -1);
+  count = Flush(k, b, count, qi, acc, 0, -1);
+  PairTerms<true>(k, b, 0, count, qi, acc);
+  Store(k, acc, a);
+}
+
+// One unit of work: with cells a slab (its cells in order, each with its forward neighbours),
+// else one particle against all.
+void Work(const Context& k, int item, PairBuffer& b) {
+  if (k.m == 1) {
+    AllPairsOf(k, item, b);
+    return;
+  }
+  const int plane = k.m * k.m;
+  const int first_cell = k.slab_layer[item] * plane, last_cell = k.slab_layer[item + 1] * plane;
+  const int own_begin = k.cell_start[first_cell], own_end = k.cell_start[last_cell];
+  Segment seg[kMaxSegments];
+  for (int c = first_cell; c < last_cell; ++c) {
+    if (k.cell_start[c] == k.cell_start[c + 1]) continue;
+    const int segments = ForwardSegments(k, c, seg);
+    if (!ListCell(k, c, seg, segments, b, own_begin, own_end)) {
+      DirectCell(k, c, seg, segments, b, own_begin, own_end);
+    }
+  }
+}

@@ -1,0 +1,222 @@
+// Micro-benchmarks of the kernels behind a PPPM force evaluation and a hybrid step, on the
+// equal-charge gas at number density 0.1 (hard spheres d = 1, q = 1, packing fraction
+// 0.1 pi / 6), PPPM tuned for an absolute RMS force error of 10^-acc (LAMMPS's convention):
+//   BM_RealSpace      erfc pair sum on linked cells (EwaldRealSpace::AddForces)
+//   BM_Assign         particle sort, B-spline weights and charge spreading
+//   BM_ForwardFft     r2c transform of the charge mesh, G(k) multiply and mesh energy
+//   BM_FieldFfts      the three -ik multiplies and c2r transforms of the field
+//   BM_Interpolate    back-interpolation of the field to the particles
+//   BM_Forces         the whole ComputeForces, for reference
+//   BM_Contacts       overlap detection (ContactDetector::Find) at packing fraction 0.1 and 0.3
+// Each phase runs on the state left by the previous ones (set up once before timing).
+#include <benchmark/benchmark.h>
+
+#include <cmath>
+#include <map>
+#include <memory>
+#include <numbers>
+#include <utility>
+
+#include "granq/collision/contact_detector.h"
+#include "granq/coulomb/ewald_real_space.h"
+#include "granq/coulomb/pppm_coulomb.h"
+#include "granq/initial_state.h"
+
+namespace granq {
+
+// Befriended by PppmCoulomb: runs its phases one at a time.
+struct PppmPhaseAccess {
+  static double RealSpace(PppmCoulomb& p, const Eigen::ArrayX3d& position, Eigen::ArrayX3d& force) {
+    return p.real_space_->AddForces(position, p.charge_, force);
+  }
+  static void Assign(PppmCoulomb& p, const Eigen::ArrayX3d& position) { p.AssignCharges(position); }
+  static double Forward(PppmCoulomb& p) { return p.ForwardTransform(); }
+  static void Field(PppmCoulomb& p, int component) { p.FieldComponent(component); }
+  static void Interpolate(PppmCoulomb& p, Eigen::ArrayX3d& force) { p.InterpolateForces(force); }
+};
+
+namespace {
+
+constexpr double kDensityPackingFraction = 0.1 * std::numbers::pi / 6.0;
+
+struct Gas {
+  PeriodicBox box;
+  Eigen::ArrayX3d position;
+};
+
+const Gas& GasOf(int n, double packing_fraction) {
+  static std::map<std::pair<int, double>, std::unique_ptr<Gas>> cache;
+  auto& slot = cache[{n, packing_fraction}];
+  if (!slot) {
+    SimulationConfig c;
+    c.particles = n;
+    c.packing_fraction = packing_fraction;
+    c.diameter = 1.0;
+    c.seed = 1;
+    const PeriodicBox box{BoxLength(c)};
+    slot = std::make_unique<Gas>(Gas{box, PlaceSpheres(c, box)});
+  }
+  return *slot;
+}
+
+// A solver for (N, threads, acc) with every phase run once, so that each phase benchmark starts
+// from the state the previous phases leave.
+struct Setup {
+  const Gas& gas;
+  PppmCoulomb pppm;
+  Eigen::ArrayX3d force;
+  explicit Setup(const benchmark::State& state)
+      : gas(GasOf(static_cast<int>(state.range(0)), kDensityPackingFraction)),
+        pppm(gas.box, Eigen::ArrayXd::Ones(gas.position.rows()),
+             std::pow(10.0, -static_cast<double>(state.range(2))), 1.0,
+             static_cast<int>(state.range(1))) {
+    pppm.ComputeForces(gas.position, force);
+  }
+  void Report(benchmark::State& state) const {
+    const PppmParameters& p = pppm.pppm_parameters();
+    state.counters["M"] = p.mesh;
+    state.counters["p"] = p.order;
+    state.counters["rc"] = p.cutoff;
+  }
+};
+
+void BM_RealSpace(benchmark::State& state) {
+  Setup s(state);
+  for (auto _ : state) {
+    s.force.setZero();
+    benchmark::DoNotOptimize(PppmPhaseAccess::RealSpace(s.pppm, s.gas.position, s.force));
+  }
+  s.Report(state);
+}
+
+void BM_Assign(benchmark::State& state) {
+  Setup s(state);
+  for (auto _ : state) PppmPhaseAccess::Assign(s.pppm, s.gas.position);
+  s.Report(state);
+}
+
+void BM_ForwardFft(benchmark::State& state) {
+  Setup s(state);
+  for (auto _ : state) benchmark::DoNotOptimize(PppmPhaseAccess::Forward(s.pppm));
+  s.Report(state);
+}
+
+void BM_FieldFfts(benchmark::State& state) {
+  Setup s(state);
+  for (auto _ : state) {
+    for (int d = 0; d < 3; ++d) PppmPhaseAccess::Field(s.pppm, d);
+  }
+  s.Report(state);
+}
+
+void BM_Interpolate(benchmark::State& state) {
+  Setup s(state);
+  for (auto _ : state) PppmPhaseAccess::Interpolate(s.pppm, s.force);
+  s.Report(state);
+}
+
+void BM_Forces(benchmark::State& state) {
+  Setup s(state);
+  for (auto _ : state) benchmark::DoNotOptimize(s.pppm.ComputeForces(s.gas.position, s.force));
+  s.Report(state);
+}
+
+void PhaseArgs(benchmark::internal::Benchmark* b) {
+  b->ArgsProduct({{8000, 64000, 1000000}, {1, 2}, {4, 5}})
+      ->ArgNames({"N", "threads", "acc"})
+      ->Unit(benchmark::kMillisecond)
+      ->UseRealTime();
+}
+BENCHMARK(BM_RealSpace)->Apply(PhaseArgs);
+BENCHMARK(BM_Assign)->Apply(PhaseArgs);
+BENCHMARK(BM_ForwardFft)->Apply(PhaseArgs);
+BENCHMARK(BM_FieldFfts)->Apply(PhaseArgs);
+BENCHMARK(BM_Interpolate)->Apply(PhaseArgs);
+BENCHMARK(BM_Forces)->Apply(PhaseArgs);
+
+// The erfc pair sum alone at a given cutoff (third argument: r_c in tenths of the mean spacing
+// n^(-1/3)), alpha = 3.2 / r_c (real-space error ~1e-5): cost against the cutoff, for tuning.
+void BM_ErfcSum(benchmark::State& state) {
+  const Gas& gas = GasOf(static_cast<int>(state.range(0)), kDensityPackingFraction);
+  const Eigen::Index n = gas.position.rows();
+  const double cutoff = state.range(2) / 10.0 * std::cbrt(gas.box.Volume() / n);
+  EwaldRealSpace real(gas.box, n, 3.2 / cutoff, cutoff, static_cast<int>(state.range(1)));
+  const Eigen::ArrayXd charge = Eigen::ArrayXd::Ones(n);
+  Eigen::ArrayX3d force = Eigen::ArrayX3d::Zero(n, 3);
+  for (auto _ : state) benchmark::DoNotOptimize(real.AddForces(gas.position, charge, force));
+  const double pairs = n * 4.0 / 3.0 * std::numbers::pi * std::pow(cutoff, 3) * n /
+                       gas.box.Volume();  // ordered pairs inside r_c
+  state.counters["pairs/s"] =
+      benchmark::Counter(pairs, benchmark::Counter::kIsIterationInvariantRate);
+  state.counters["cells"] = real.cells_per_side();
+}
+BENCHMARK(BM_ErfcSum)
+    ->ArgsProduct({{8000, 64000}, {1, 2}, {15, 20, 25, 30, 35, 40, 50}})
+    ->ArgNames({"N", "threads", "rc10"})
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime();
+
+// One forward and three inverse 3D FFTs (with the k-space multiplies) on a mesh of M^3 points,
+// M the first argument: the transform cost against the mesh size, for tuning.
+void BM_MeshFfts(benchmark::State& state) {
+  const Gas& gas = GasOf(8000, kDensityPackingFraction);
+  const int mesh = static_cast<int>(state.range(0));
+  PppmCoulomb pppm(gas.box, Eigen::ArrayXd::Ones(gas.position.rows()),
+                   PppmParameters{.alpha = 0.5, .cutoff = 6.0, .mesh = mesh, .order = 5},
+                   static_cast<int>(state.range(1)));
+  Eigen::ArrayX3d force;
+  pppm.ComputeForces(gas.position, force);
+  for (auto _ : state) {
+    benchmark::DoNotOptimize(PppmPhaseAccess::Forward(pppm));
+    for (int d = 0; d < 3; ++d) PppmPhaseAccess::Field(pppm, d);
+  }
+  state.counters["ns/point"] =
+      benchmark::Counter(std::pow(mesh, 3.0), benchmark::Counter::kIsIterationInvariantRate |
+                                                  benchmark::Counter::kInvert);
+}
+BENCHMARK(BM_MeshFfts)
+    ->ArgsProduct({{24, 28, 30, 32, 36, 40, 48, 56, 60, 64, 72, 80, 96, 128}, {1, 2}})
+    ->ArgNames({"M", "threads"})
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime();
+
+// Charge assignment plus force interpolation with fixed parameters (second argument the order
+// p, third the mesh M): their cost against p and the mesh, for tuning.
+void BM_SpreadInterpolate(benchmark::State& state) {
+  const Gas& gas = GasOf(static_cast<int>(state.range(0)), kDensityPackingFraction);
+  const int order = static_cast<int>(state.range(1)), mesh = static_cast<int>(state.range(2));
+  PppmCoulomb pppm(gas.box, Eigen::ArrayXd::Ones(gas.position.rows()),
+                   PppmParameters{.alpha = 0.5, .cutoff = 6.0, .mesh = mesh, .order = order}, 1);
+  Eigen::ArrayX3d force;
+  pppm.ComputeForces(gas.position, force);
+  for (auto _ : state) {
+    PppmPhaseAccess::Assign(pppm, gas.position);
+    PppmPhaseAccess::Interpolate(pppm, force);
+  }
+  state.counters["ns/particle"] = benchmark::Counter(
+      static_cast<double>(gas.position.rows()),
+      benchmark::Counter::kIsIterationInvariantRate | benchmark::Counter::kInvert);
+}
+BENCHMARK(BM_SpreadInterpolate)
+    ->ArgsProduct({{8000, 64000}, {3, 4, 5, 6, 7}, {32, 64}})
+    ->ArgNames({"N", "p", "M"})
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime();
+
+// Second argument: packing fraction * 100.
+void BM_Contacts(benchmark::State& state) {
+  const int n = static_cast<int>(state.range(0));
+  const Gas& gas = GasOf(n, state.range(1) / 100.0);
+  ContactDetector detector(gas.box, 1.0, n);
+  std::vector<Contact> contacts;
+  for (auto _ : state) benchmark::DoNotOptimize(detector.Find(gas.position, &contacts));
+  state.counters["contacts"] = static_cast<double>(contacts.size());
+}
+BENCHMARK(BM_Contacts)
+    ->ArgsProduct({{8000, 64000, 1000000}, {5, 10, 30}})
+    ->ArgNames({"N", "pf100"})
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime();
+
+}  // namespace
+}  // namespace granq
