@@ -175,7 +175,10 @@ void BM_MeshFfts(benchmark::State& state) {
                                                   benchmark::Counter::kInvert);
 }
 BENCHMARK(BM_MeshFfts)
-    ->ArgsProduct({{24, 28, 30, 32, 36, 40, 48, 56, 60, 64, 72, 80, 96, 128}, {1, 2}})
+    ->ArgsProduct({{20,  24,  28,  30,  32,  36,  40,  42,  44,  48,  50,  54,  56,
+                    60,  64,  70,  72,  80,  84,  88,  90,  96,  100, 108, 112, 120,
+                    128, 144, 160, 168, 176, 180, 192, 200, 216, 224, 240, 256},
+                   {1, 2}})
     ->ArgNames({"M", "threads"})
     ->Unit(benchmark::kMillisecond)
     ->UseRealTime();

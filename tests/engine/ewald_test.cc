@@ -219,8 +219,10 @@ TEST(EwaldRealSpace, MatchesDirectPairSum) {
     int uniform, clustered;
     double length, cutoff;
   };
-  for (const Case& c : {Case{"cells", 3000, 0, 30.0, 4.0}, Case{"cluster", 1500, 5000, 40.0, 6.0},
-                        Case{"all pairs", 400, 0, 12.0, 5.5}}) {
+  for (const Case& c :
+       {Case{"cells", 3000, 0, 30.0, 4.0}, Case{"cells of r_c / 2", 6000, 0, 30.0, 6.0},
+        Case{"cells of r_c / 3", 5400, 0, 30.0, 9.0}, Case{"cluster", 1500, 5000, 40.0, 6.0},
+        Case{"all pairs", 400, 0, 12.0, 5.5}}) {
     const int n = c.uniform + c.clustered;
     Random rng(7, RandomPurpose::kPlacement);
     Eigen::ArrayX3d r(n, 3);
@@ -258,8 +260,9 @@ TEST(EwaldRealSpace, MatchesDirectPairSum) {
     Eigen::ArrayX3d f1 = Eigen::ArrayX3d::Zero(n, 3), f3 = Eigen::ArrayX3d::Zero(n, 3);
     const double e1 = one.AddForces(r, q, f1), e3 = three.AddForces(r, q, f3);
     const double error = (f1 - expected).abs().maxCoeff() / Rms(expected);
-    std::printf("%s: %d cells per side, max force error %.2g of the RMS force, energy %.2g\n",
-                c.name, one.cells_per_side(), error, std::abs(e1 / expected_energy - 1.0));
+    std::printf(
+        "%s: %d cells per side, reach %d, max force error %.2g of the RMS force, energy %.2g\n",
+        c.name, one.cells_per_side(), one.reach(), error, std::abs(e1 / expected_energy - 1.0));
     EXPECT_LT(error, 1e-11) << c.name;
     EXPECT_NEAR(e1, expected_energy, 1e-12 * std::abs(expected_energy)) << c.name;
     EXPECT_EQ(e1, e3) << c.name;

@@ -71,7 +71,9 @@ struct Segment {
   int begin, end;
   double sx, sy, sz;
 };
-constexpr int kMaxSegments = 2 * 13;  // forward rows of the reach-2 stencil, split at most once
+constexpr int kMaxReach = 3;
+// Forward rows of the reach-3 stencil (reach (2 reach + 1) + reach + 1), each split at most once.
+constexpr int kMaxSegments = 2 * (kMaxReach * (2 * kMaxReach + 1) + kMaxReach + 1);
 
 // The forward half of the neighbour cells of cell c (Newton's third law: each pair once), as
 // rows in a fixed order: z offset 1..reach with every y offset, z offset 0 with y offset
@@ -181,19 +183,25 @@ double RealSpaceTailEnergy(double total_charge, double volume, double alpha, dou
 EwaldRealSpace::EwaldRealSpace(const PeriodicBox& box, Eigen::Index particles, double alpha,
                                double cutoff, int threads)
     : box_(box), alpha_(alpha), cutoff_(cutoff), threads_(std::max(1, threads)) {
-  // Cells of side >= r_c / 2, at least 5 per side (a 5-cell row must not reach itself around
-  // the box), else all pairs by minimum image; more cells than particles only cost empty visits.
+  // Cells of side >= r_c / reach, at least 2 reach + 1 per side (a row of neighbour cells must
+  // not reach itself around the box), else all pairs by minimum image. Smaller cells mean fewer
+  // candidates per pair but more cells per particle, each with its own list: the largest reach
+  // whose cells still hold ~5 particles won in BM_ErfcSum (reach 1 up to n r_c^3 ~ 30, 2 up to
+  // ~130). More cells than particles would only cost empty visits.
+  const double density = static_cast<double>(particles) / box.Volume();
   const int useful = static_cast<int>(std::ceil(std::cbrt(2.0 * static_cast<double>(particles))));
-  const int half_cells = static_cast<int>(std::floor(2.0 * box.length / cutoff));
-  if (half_cells >= 5) {
-    reach_ = 2;
-    m_ = std::max(5, std::min({half_cells, useful, 1024}));
-  } else {
-    reach_ = 0;
-    m_ = 1;
+  reach_ = 0;
+  m_ = 1;
+  for (int r = 1; r <= kMaxReach; ++r) {
+    const int cells = static_cast<int>(std::floor(r * box.length / cutoff));
+    if (cells < 2 * r + 1) break;
+    const double per_cell = density * std::pow(box.length / cells, 3);
+    if (r > 1 && per_cell < 5.0) break;
+    reach_ = r;
+    m_ = std::max(2 * r + 1, std::min({cells, useful, 1024}));
   }
-  // Slabs of >= 2 z-layers, as many as fit: a slab's forward neighbours lie in it and the next
-  // one, so slabs run in parallel with the next slab's share kept apart (g_). Their number
+  // Slabs of >= reach z-layers, as many as fit: a slab's forward neighbours lie in it and the
+  // next one, so slabs run in parallel with the next slab's share kept apart (g_). Their number
   // depends on the geometry only, never on the thread count.
   const int slabs = m_ == 1 ? 0 : m_ / reach_;
   slab_layer_.resize(slabs + 1);
@@ -202,6 +210,7 @@ EwaldRealSpace::EwaldRealSpace(const PeriodicBox& box, Eigen::Index particles, d
   const size_t n = static_cast<size_t>(particles);
   cell_of_.resize(n);
   sorted_.resize(n);
+  slot_of_.resize(n);
   for (auto* v : {&sx_, &sy_, &sz_, &sq_, &fx_, &fy_, &fz_, &gx_, &gy_, &gz_, &energy_}) {
     v->resize(n);
   }
@@ -236,6 +245,7 @@ void EwaldRealSpace::Sort(const Eigen::ArrayX3d& position, const Eigen::ArrayXd&
   for (int i = 0; i < n; ++i) {
     const int slot = cursor_[cell_of_[i]]++;
     sorted_[slot] = i;
+    slot_of_[i] = slot;
     sx_[slot] = position(i, 0);
     sy_[slot] = position(i, 1);
     sz_[slot] = position(i, 2);
@@ -247,7 +257,6 @@ double EwaldRealSpace::AddForces(const Eigen::ArrayX3d& position, const Eigen::A
                                  Eigen::ArrayX3d& force) {
   const int n = static_cast<int>(position.rows());
   Sort(position, charge);
-  for (auto* v : {&fx_, &fy_, &fz_, &gx_, &gy_, &gz_}) std::fill(v->begin(), v->end(), 0.0);
   static const WorkFn work = SelectWork();
   const Context k{.x = sx_.data(),
                   .y = sy_.data(),
@@ -273,20 +282,27 @@ double EwaldRealSpace::AddForces(const Eigen::ArrayX3d& position, const Eigen::A
                   .gz = gz_.data(),
                   .energy = energy_.data()};
   const int items = m_ == 1 ? n : static_cast<int>(slab_layer_.size()) - 1;
+  double* own[3] = {fx_.data(), fy_.data(), fz_.data()};
+  double* next[3] = {gx_.data(), gy_.data(), gz_.data()};
+  const int* slot_of = slot_of_.data();
 #pragma omp parallel num_threads(threads_)
   {
     PairBuffer& buffer = buffers_[omp_get_thread_num()];
+#pragma omp for schedule(static)
+    for (int a = 0; a < n; ++a) {
+      for (int d = 0; d < 3; ++d) own[d][a] = next[d][a] = 0.0;
+    }
 #pragma omp for schedule(dynamic, 1)
     for (int item = 0; item < items; ++item) work(k, item, buffer);
+    // Back to particle order, each thread its own particles (slot_of: no shared cache lines).
+    for (int d = 0; d < 3; ++d) {
+      double* out = &force(0, d);
+#pragma omp for schedule(static)
+      for (int i = 0; i < n; ++i) out[i] += own[d][slot_of[i]] + next[d][slot_of[i]];
+    }
   }
   double energy = 0.0;
-  for (int a = 0; a < n; ++a) {
-    const int i = sorted_[a];
-    force(i, 0) += fx_[a] + gx_[a];
-    force(i, 1) += fy_[a] + gy_[a];
-    force(i, 2) += fz_[a] + gz_[a];
-    energy += energy_[a];
-  }
+  for (int a = 0; a < n; ++a) energy += energy_[a];
   // All pairs: every pair was counted from both ends; cells: once.
   return m_ == 1 ? 0.5 * energy : energy;
 }

@@ -4,17 +4,18 @@
 //   r
 // pairs by minimum image (r_c <= L/2) on linked cells. Shared by EwaldCoulomb and PppmCoulomb.
 //
-// Cells have side >= r_c / 2 (all pairs by minimum image below 5 cells per side), x fastest, so
-// that neighbour cells come as rows of consecutive particles. Each pair is computed once
-// (Newton's third law), from the cell that comes first in the forward half of the 5 x 5 x 5
-// stencil. Per cell, its particles and the forward candidates within r_c of the cell's box are
-// copied into a list (with the periodic shift applied); each particle packs the list entries
-// after it with r < r_c into a buffer (AVX-512 compress where available), the pair function runs
-// over the packed pairs at full vector width with erfc and exp evaluated by polynomials
-// (ewald_detail below, ~1e-13 relative) instead of libm calls, and the reactions are gathered
-// per list entry, then added to the partners once per cell.
+// Cells have side >= r_c / reach (reach 1..3 by the density, see the constructor; all pairs by
+// minimum image when fewer than 2 reach + 1 fit per side), x fastest, so that neighbour cells
+// come as rows of consecutive particles. Each pair is computed once (Newton's third law), from
+// the cell that comes first in the forward half of the stencil. Per cell, its particles and the
+// forward candidates within r_c of the cell's box are copied into a list (with the periodic
+// shift applied); each particle packs the list entries after it with r < r_c into a buffer
+// (AVX-512 compress where available), the pair function runs over the packed pairs at full
+// vector width with erfc and exp evaluated by polynomials (ewald_detail below, ~1e-13 relative)
+// instead of libm calls, and the reactions are gathered per list entry, then added to the
+// partners once per cell.
 //
-// Determinism: the work is split into z-slabs of >= 2 cell layers, a number fixed by the
+// Determinism: the work is split into z-slabs of >= reach cell layers, a number fixed by the
 // geometry; a slab's pairs reach only into itself and the next slab, whose share goes to a
 // separate array added at the end, so slabs run on any threads in any order and every force is
 // summed in the same order. The pair sums of a particle go into 8 partial sums by packed-pair
@@ -86,8 +87,8 @@ class EwaldRealSpace {
   double cutoff_;
   int threads_;
   int m_;      // cells per side; 1 means all pairs by minimum image
-  int reach_;  // neighbour cells searched each way per axis (2; 0 for all pairs)
-  std::vector<int> cell_start_, sorted_, cell_of_, cursor_;
+  int reach_;  // neighbour cells searched each way per axis (1..3; 0 for all pairs)
+  std::vector<int> cell_start_, sorted_, slot_of_, cell_of_, cursor_;
   std::vector<int> slab_layer_;            // first z-layer of each slab, then m
   std::vector<double> sx_, sy_, sz_, sq_;  // coordinates and charges in cell order
   std::vector<double> fx_, fy_, fz_;       // per slot: pairs handled by its own slab

@@ -173,29 +173,47 @@ std::vector<int> FriendlySizes(int lo, int hi) {
   return sizes;
 }
 
-// Modelled time of one evaluation in ns, single thread, fitted to phase timings on the
-// development machine (2-core AMD EPYC VM, N = 64000, r_c = 2.6..6, M = 64..288, p = 3..7; the
-// machine's speed drifted by ~1.4x between runs, but the ratios of the phases held to ~20 %). Real
-// space (EwaldRealSpace): 27 neighbour cells of side >= r_c per particle (all pairs below 3 cells
-// per side), ~12 ns per cell visit, 3.4 ns per candidate pair, 20 ns more per pair inside r_c
-// (erfc, exp). Mesh: weights, sort and stencil set-up ~110 ns per particle, 1.6 ns per stencil
-// point to assign and 2.4 ns to interpolate (three fields), and four FFTs plus the k-space passes
-// ~1.1 ns * M^3 log2 M^3 (FFTW_ESTIMATE plans). Only ratios matter, and the model does not look at
-// the thread count, so the tuned parameters never depend on it.
+// Modelled time of one evaluation in ns, single thread, from kernel_benchmark on the development
+// machine (2-core AMD EPYC Zen 5 VM, shared: minima of repeated runs, N = 8000 and 64000 at number
+// density 0.1). Only ratios matter, and the model does not look at the thread count, so the
+// tuned parameters never depend on it.
+//  - Real space (EwaldRealSpace, BM_ErfcSum) per particle against x = n r_c^3, interpolated in
+//    a table (cell overhead dominates below x ~ 10, ~17.5 ns per unit of x above); all pairs by
+//    minimum image below 3 cells per side.
+//  - Spreading and interpolation (BM_SpreadInterpolate) per particle by order, ~1.3x more once
+//    the three fields outgrow the L2 cache, plus ~0.9 ns per mesh point (zeroing, ghost rows).
+//  - One forward and three inverse FFTs with the k-space passes (BM_MeshFfts, FFTW_ESTIMATE
+//    plans): ~12 ns per point at M = 32, +3.5 ns per doubling of M, 1.5x that for sizes that are
+//    not powers of two (the per-size spread of ESTIMATE plans is ~+-30 % about this).
 double ModelCost(Eigen::Index n, double length, double cutoff, int mesh, int order) {
-  constexpr double kCellVisit = 12.0, kCandidate = 3.4, kPair = 20.0, kStencil = 110.0,
-                   kPoint = 4.0, kFft = 1.1;
+  constexpr double kRealX[] = {0.0, 3.375, 8.0, 15.6, 27.0, 42.9, 64.0, 125.0};
+  constexpr double kRealNs[] = {200.0, 220.0, 305.0, 500.0, 830.0, 1000.0, 1320.0, 2350.0};
+  constexpr double kRealSlope = 17.5;
+  constexpr double kStencilNs[kPppmMaxOrder + 1] = {0.0,  30.0, 38.0,  48.0,
+                                                    63.0, 79.0, 110.0, 147.0};
   const double particles = static_cast<double>(n);
-  const double density = particles / (length * length * length);
-  const int fit = static_cast<int>(std::floor(length / cutoff));
-  const int useful = static_cast<int>(std::ceil(std::cbrt(particles)));
-  const int cells = std::min({fit, useful, 1024});
-  const double candidates = cells >= 3 ? 27.0 * density * std::pow(length / cells, 3) : particles;
-  const double inside = std::min(particles, density * 4.0 / 3.0 * kPi * std::pow(cutoff, 3));
+  const double volume = length * length * length;
+  const double x = particles / volume * cutoff * cutoff * cutoff;
+  double real;
+  if (std::floor(length / cutoff) < 3) {
+    // All pairs: ~1.5 ns per candidate, ~8 ns per pair inside r_c.
+    real = particles * (1.5 * particles + 8.0 * x * 4.0 * kPi / 3.0);
+  } else if (x >= kRealX[7]) {
+    real = particles * (kRealNs[7] + kRealSlope * (x - kRealX[7]));
+  } else {
+    int i = 0;
+    while (x > kRealX[i + 1]) ++i;
+    const double f = (x - kRealX[i]) / (kRealX[i + 1] - kRealX[i]);
+    real = particles * (kRealNs[i] + f * (kRealNs[i + 1] - kRealNs[i]));
+  }
   const double points = std::pow(static_cast<double>(mesh), 3);
-  return particles * (27.0 * kCellVisit + kCandidate * candidates + kPair * inside) +
-         particles * (kStencil + kPoint * order * order * order) +
-         kFft * points * std::log2(points);
+  const double field_bytes = 24.0 * points;  // three fields
+  const double cache = 1.0 + 0.3 * std::clamp(std::log2(field_bytes / 1048576.0) / 3.0, 0.0, 1.0);
+  const double stencil = particles * kStencilNs[order] * cache + 0.9 * points;
+  const bool power_of_two = (mesh & (mesh - 1)) == 0;
+  const double per_point =
+      std::max(6.0, 12.0 + 3.5 * std::log2(mesh / 32.0)) * (power_of_two ? 1.0 : 1.5);
+  return real + stencil + per_point * points;
 }
 
 // DH's functional Q (units 1 / length) of a mesh M in a box L, summed over the whole mesh with
@@ -222,6 +240,44 @@ double ErrorFunctional(double length, int mesh, int order, double alpha) {
 // a mesh of M' = min(M, 40) points in a box of side M' h gives nearly the same Q at (40/M)^3 of
 // the cost (pppm_test compares the two). The final choice is checked with the exact sum.
 constexpr int kProxyMesh = 40;
+
+// Q scales as 1 / length (lengths times lambda: Q / lambda), so Q(h, alpha, p) = alpha q_p(alpha
+// h): one function of a = alpha h per order. The tuner reads it from a table of q_p on the proxy
+// mesh, log-log interpolated at kShapePoints values of a from kShapeMin to kShapeMax, made once
+// per process (~0.1 s); the final choice is checked with the exact sum.
+constexpr int kShapePoints = 48;
+constexpr double kShapeMin = 0.05, kShapeMax = 2.0;
+
+double ShapeA(int i) {
+  return kShapeMin * std::pow(kShapeMax / kShapeMin, i / (kShapePoints - 1.0));
+}
+
+// log q_p at ShapeA(i), for p = 1..7 ([p][i]).
+const std::array<std::array<double, kShapePoints>, kPppmMaxOrder + 1>& ShapeTable() {
+  static const auto table = [] {
+    std::array<std::array<double, kShapePoints>, kPppmMaxOrder + 1> t{};
+    for (int p = 1; p <= kPppmMaxOrder; ++p) {
+      for (int i = 0; i < kShapePoints; ++i) {
+        const double a = ShapeA(i);  // alpha = 1, h = a
+        t[p][i] = std::log(std::max(ErrorFunctional(kProxyMesh * a, kProxyMesh, p, 1.0), 1e-300));
+      }
+    }
+    return t;
+  }();
+  return table;
+}
+
+// The largest a = alpha h with alpha q_p(a) <= q_max (0 if none in the table).
+double LargestAlphaH(int order, double q_max_over_alpha) {
+  const auto& t = ShapeTable()[order];
+  const double target = std::log(q_max_over_alpha);
+  if (t[0] > target) return 0.0;
+  int i = 0;
+  while (i + 1 < kShapePoints && t[i + 1] <= target) ++i;
+  if (i + 1 == kShapePoints) return kShapeMax;
+  const double f = (target - t[i]) / (t[i + 1] - t[i]);
+  return ShapeA(i) * std::pow(ShapeA(i + 1) / ShapeA(i), f);
+}
 
 }  // namespace
 
@@ -284,7 +340,6 @@ struct InterpolateArgs {
   const int* first;
   const double* offset;
   const double* charge;
-  const int* order_of_slot;
   const double* ex;
   const double* ey;
   const double* ez;
@@ -358,11 +413,10 @@ template <int P>
     auto sum = [](const Lanes8& v) {
       return ((v[0] + v[1]) + (v[2] + v[3])) + ((v[4] + v[5]) + (v[6] + v[7]));
     };
-    const int i = a.order_of_slot[s];
     const double q = a.charge[s];
-    a.fx[i] += q * sum(sx);
-    a.fy[i] += q * sum(sy);
-    a.fz[i] += q * sum(sz);
+    a.fx[s] = q * sum(sx);
+    a.fy[s] = q * sum(sy);
+    a.fz[s] = q * sum(sz);
   }
 }
 
@@ -481,49 +535,57 @@ PppmParameters TunePppm(double sum_q2, Eigen::Index n, double length, double abs
     throw ConfigError("PPPM tuning needs particles, a box and a positive force error");
   }
   const double volume = length * length * length;
-  const double spacing = std::cbrt(volume / static_cast<double>(n));
-  // Real and mesh errors are independent, so they add in quadrature: half the variance each.
-  const double target = absolute_error / std::numbers::sqrt2;
-  auto mesh_error = [&](double alpha, int mesh, int order, bool exact) {
+  const double particles = static_cast<double>(n);
+  const double spacing = std::cbrt(volume / particles);
+  auto mesh_error = [&](double alpha, int mesh, int order) {
     if (sum_q2 == 0.0) return 0.0;
-    const int proxy = exact ? mesh : std::min(mesh, kProxyMesh);
-    const double q = ErrorFunctional(length * proxy / mesh, proxy, order, alpha);
-    return sum_q2 * std::sqrt(q / (static_cast<double>(n) * volume));
+    const double q = ErrorFunctional(length, mesh, order, alpha);
+    return sum_q2 * std::sqrt(q / (particles * volume));
   };
+  const std::vector<int> sizes = FriendlySizes(2, kMaxTunedMesh);
   PppmParameters best;
-  double best_cost = std::numeric_limits<double>::infinity();
-  double previous_cutoff = -1.0;
-  // Cutoffs of 2 to 5 mean spacings: the real-space work per particle is then fixed by the
+  double best_cost = std::numeric_limits<double>::infinity(), best_mesh_target = 0.0;
+  // Real and mesh errors are independent, so they add in quadrature: a share of the variance
+  // each. Cutoffs of 1.5 to 6 mean spacings keep the real-space work per particle fixed by the
   // density, so the whole step stays O(N log N) (mesh M^3 ~ N).
-  for (int step = 0; step <= 12; ++step) {
-    const double cutoff = std::min((2.0 + 0.25 * step) * spacing, 0.5 * length);
-    if (cutoff == previous_cutoff) continue;
-    previous_cutoff = cutoff;
-    // Kolafa-Perram: dF_real = 2 sum q^2 / sqrt(N r_c V) exp(-alpha^2 r_c^2) = target.
-    const double arg =
-        2.0 * sum_q2 / (target * std::sqrt(static_cast<double>(n) * cutoff * volume));
-    const double alpha = std::sqrt(std::max(std::log(arg), 1.0)) / cutoff;
-    for (int order = 3; order <= kPppmMaxOrder; ++order) {
-      const std::vector<int> sizes = FriendlySizes(std::max(8, 2 * order), kMaxTunedMesh);
-      // The error falls monotonically with M: bisect for the smallest size that meets it.
-      int lo = -1, hi = static_cast<int>(sizes.size()) - 1;
-      if (mesh_error(alpha, sizes[hi], order, false) > target) continue;
-      while (hi - lo > 1) {
-        const int mid = (lo + hi) / 2;
-        (mesh_error(alpha, sizes[mid], order, false) <= target ? hi : lo) = mid;
-      }
-      const double cost = ModelCost(n, length, cutoff, sizes[hi], order);
-      if (cost < best_cost) {
-        best_cost = cost;
-        best = {.alpha = alpha, .cutoff = cutoff, .mesh = sizes[hi], .order = order};
+  for (const double real_share : {0.25, 0.35, 0.5, 0.65, 0.75}) {
+    const double real_target = absolute_error * std::sqrt(real_share);
+    const double mesh_target = absolute_error * std::sqrt(1.0 - real_share);
+    double previous_cutoff = -1.0;
+    for (int step = 0; step <= 45; ++step) {
+      const double cutoff = std::min((1.5 + 0.1 * step) * spacing, 0.5 * length);
+      if (cutoff == previous_cutoff) continue;
+      previous_cutoff = cutoff;
+      // Kolafa-Perram: dF_real = 2 sum q^2 / sqrt(N r_c V) exp(-alpha^2 r_c^2) = real_target.
+      const double arg = 2.0 * sum_q2 / (real_target * std::sqrt(particles * cutoff * volume));
+      const double alpha = std::sqrt(std::max(std::log(arg), 1.0)) / cutoff;
+      // Mesh error sum q^2 sqrt(alpha q_p(alpha h) / (N V)) <= mesh_target.
+      const double q_max =
+          sum_q2 == 0.0 ? 1e300 : std::pow(mesh_target / sum_q2, 2) * particles * volume / alpha;
+      for (int order = 3; order <= kPppmMaxOrder; ++order) {
+        const double a_max = LargestAlphaH(order, q_max);
+        if (a_max <= 0.0) continue;
+        const double needed = std::max<double>(2 * order, length * alpha / a_max);
+        if (needed > kMaxTunedMesh) continue;
+        // The smallest friendly size that is fine enough, or a larger one the model prefers
+        // (powers of two have the fastest FFTW_ESTIMATE plans).
+        const auto first = std::lower_bound(sizes.begin(), sizes.end(), std::ceil(needed));
+        for (auto it = first; it != sizes.end() && *it <= 1.3 * *first; ++it) {
+          const double cost = ModelCost(n, length, cutoff, *it, order);
+          if (cost < best_cost) {
+            best_cost = cost;
+            best_mesh_target = mesh_target;
+            best = {.alpha = alpha, .cutoff = cutoff, .mesh = *it, .order = order};
+          }
+        }
       }
     }
   }
   if (best.mesh == 0) {
     throw ConfigError("PPPM: the requested accuracy needs a mesh above 512^3");
   }
-  // The proxy sum is an approximation: confirm with the exact one, refining the mesh if needed.
-  while (mesh_error(best.alpha, best.mesh, best.order, true) > target) {
+  // The table is of the proxy sum: confirm with the exact one, refining the mesh if needed.
+  while (mesh_error(best.alpha, best.mesh, best.order) > best_mesh_target) {
     if (best.mesh >= kMaxTunedMesh) {
       throw ConfigError("PPPM: the requested accuracy needs a mesh above 512^3");
     }
@@ -659,6 +721,8 @@ void PppmCoulomb::Configure(const PppmParameters& parameters) {
   bucket_start_.assign(static_cast<size_t>(m_) * m_ + 1, 0);
   bucket_cursor_.assign(static_cast<size_t>(m_) * m_, 0);
   bucket_order_.assign(n, 0);
+  slot_of_.assign(n, 0);
+  for (auto& f : mesh_force_) f.assign(n, 0.0);
   line_of_.assign(n, 0);
   sorted_charge_.assign(n, 0.0);
 }
@@ -757,7 +821,11 @@ void PppmCoulomb::AssignCharges(const Eigen::ArrayX3d& position) {
   const int lines = m * m;
   for (int b = 0; b < lines; ++b) bucket_start_[b + 1] += bucket_start_[b];
   std::copy(bucket_start_.begin(), bucket_start_.end() - 1, bucket_cursor_.begin());
-  for (int i = 0; i < n; ++i) bucket_order_[bucket_cursor_[line_of_[i]]++] = i;
+  for (int i = 0; i < n; ++i) {
+    const int slot = bucket_cursor_[line_of_[i]]++;
+    bucket_order_[slot] = i;
+    slot_of_[i] = slot;
+  }
 
   int* first = first_.data();
   double* offset = offset_.data();
@@ -911,20 +979,30 @@ void PppmCoulomb::InterpolateForces(Eigen::ArrayX3d& force) const {
                              .first = first_.data(),
                              .offset = offset_.data(),
                              .charge = sorted_charge_.data(),
-                             .order_of_slot = bucket_order_.data(),
                              .ex = field_[0].data(),
                              .ey = field_[1].data(),
                              .ez = field_[2].data(),
-                             .fx = &force(0, 0),
-                             .fy = &force(0, 1),
-                             .fz = &force(0, 2)};
+                             .fx = mesh_force_[0].data(),
+                             .fy = mesh_force_[1].data(),
+                             .fz = mesh_force_[2].data()};
   // In slot order (see AssignCharges): consecutive particles read the same few mesh rows of the
-  // three fields, which stay in cache. Each particle's force is its own: any split is fine.
+  // three fields, which stay in cache. Each particle's force is its own, kept by slot and then
+  // added by particle index (so that no two threads write to one cache line): any split is fine.
   constexpr int kBlock = 256;
   const int blocks = (n + kBlock - 1) / kBlock;
-#pragma omp parallel for schedule(static) num_threads(threads_)
-  for (int b = 0; b < blocks; ++b) {
-    InterpolateFields(args, b * kBlock, std::min(n, (b + 1) * kBlock));
+  const int* slot_of = slot_of_.data();
+#pragma omp parallel num_threads(threads_)
+  {
+#pragma omp for schedule(static)
+    for (int b = 0; b < blocks; ++b) {
+      InterpolateFields(args, b * kBlock, std::min(n, (b + 1) * kBlock));
+    }
+    for (int d = 0; d < 3; ++d) {
+      const double* f = mesh_force_[d].data();
+      double* out = &force(0, d);
+#pragma omp for schedule(static)
+      for (int i = 0; i < n; ++i) out[i] += f[slot_of[i]];
+    }
   }
 }
 

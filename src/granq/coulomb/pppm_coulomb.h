@@ -179,6 +179,8 @@ class PppmCoulomb final : public CoulombSolver {
   std::vector<int> line_of_;                       // per particle: first x * M + first y (sort key)
   std::vector<int> bucket_start_, bucket_cursor_;  // M^2 + 1 line offsets, write cursors
   std::vector<int> bucket_order_;                  // slot -> particle index
+  std::vector<int> slot_of_;                       // particle index -> slot
+  mutable std::vector<double> mesh_force_[3];      // per slot, from InterpolateForces
 };
 
 }  // namespace granq
