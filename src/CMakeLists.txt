@@ -5,6 +5,7 @@ add_library(granq_engine STATIC
   granq/checkpoint.cc
   granq/collision/collision_operator.cc
   granq/collision/contact_detector.cc
+  granq/coulomb/column_fft.cc
   granq/coulomb/coulomb_solver.cc
   granq/coulomb/ewald_coulomb.cc
   granq/coulomb/ewald_real_space.cc

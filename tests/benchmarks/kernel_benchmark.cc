@@ -32,7 +32,10 @@ struct PppmPhaseAccess {
   static void Assign(PppmCoulomb& p, const Eigen::ArrayX3d& position) { p.AssignCharges(position); }
   static double Forward(PppmCoulomb& p) { return p.ForwardTransform(); }
   static void Field(PppmCoulomb& p, int component) { p.FieldComponent(component); }
-  static void Interpolate(PppmCoulomb& p, Eigen::ArrayX3d& force) { p.InterpolateForces(force); }
+  static void Interpolate(PppmCoulomb& p, Eigen::ArrayX3d& force) {
+    p.InterpolateForces();
+    p.AddMeshForces(force);
+  }
 };
 
 namespace {

@@ -1,5 +1,6 @@
 add_executable(engine_test
   collision_test.cc
+  column_fft_test.cc
   contact_detector_test.cc
   ewald_test.cc
   coulomb_test.cc

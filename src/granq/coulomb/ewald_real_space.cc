@@ -254,7 +254,8 @@ void EwaldRealSpace::Sort(const Eigen::ArrayX3d& position, const Eigen::ArrayXd&
 }
 
 double EwaldRealSpace::AddForces(const Eigen::ArrayX3d& position, const Eigen::ArrayXd& charge,
-                                 Eigen::ArrayX3d& force) {
+                                 Eigen::ArrayX3d& force, int threads) {
+  const int team = threads > 0 ? std::min(threads, threads_) : threads_;
   const int n = static_cast<int>(position.rows());
   Sort(position, charge);
   static const WorkFn work = SelectWork();
@@ -285,7 +286,7 @@ double EwaldRealSpace::AddForces(const Eigen::ArrayX3d& position, const Eigen::A
   double* own[3] = {fx_.data(), fy_.data(), fz_.data()};
   double* next[3] = {gx_.data(), gy_.data(), gz_.data()};
   const int* slot_of = slot_of_.data();
-#pragma omp parallel num_threads(threads_)
+#pragma omp parallel num_threads(team)
   {
     PairBuffer& buffer = buffers_[omp_get_thread_num()];
 #pragma omp for schedule(static)

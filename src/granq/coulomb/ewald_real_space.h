@@ -58,9 +58,10 @@ class EwaldRealSpace {
   EwaldRealSpace(const PeriodicBox& box, Eigen::Index particles, double alpha, double cutoff,
                  int threads);
 
-  // Adds the real-space forces to `force` (N x 3) and returns the real-space energy.
+  // Adds the real-space forces to `force` (N x 3) and returns the real-space energy, with up to
+  // `threads` threads (0: those given to the constructor); the result does not depend on it.
   double AddForces(const Eigen::ArrayX3d& position, const Eigen::ArrayXd& charge,
-                   Eigen::ArrayX3d& force);
+                   Eigen::ArrayX3d& force, int threads = 0);
 
   double alpha() const { return alpha_; }
   double cutoff() const { return cutoff_; }

@@ -49,21 +49,41 @@ Plan Plan::ComplexToReal3d(int n0, int n1, int n2, fftw_complex* in, double* out
   return Plan(p);
 }
 
-Plan Plan::RealToComplex2d(int n0, int n1, int row_stride, double* in, fftw_complex* out,
-                           unsigned flags) {
-  const int n[2] = {n0, n1}, in_embed[2] = {n0, row_stride}, out_embed[2] = {n0, n1 / 2 + 1};
+Plan Plan::RealToComplex2d(int n0, int n1, int row_stride, int complex_row_stride, double* in,
+                           fftw_complex* out, unsigned flags) {
+  const int n[2] = {n0, n1}, in_embed[2] = {n0, row_stride},
+            out_embed[2] = {n0, complex_row_stride};
   std::lock_guard<std::mutex> lock(PlannerMutex());
   fftw_plan p = fftw_plan_many_dft_r2c(2, n, 1, in, in_embed, 1, 0, out, out_embed, 1, 0, flags);
   if (p == nullptr) throw Error("FFTW could not plan a 2D r2c transform");
   return Plan(p);
 }
 
-Plan Plan::ComplexToReal2d(int n0, int n1, int row_stride, fftw_complex* in, double* out,
-                           unsigned flags) {
-  const int n[2] = {n0, n1}, in_embed[2] = {n0, n1 / 2 + 1}, out_embed[2] = {n0, row_stride};
+Plan Plan::ComplexToReal2d(int n0, int n1, int row_stride, int complex_row_stride, fftw_complex* in,
+                           double* out, unsigned flags) {
+  const int n[2] = {n0, n1}, in_embed[2] = {n0, complex_row_stride},
+            out_embed[2] = {n0, row_stride};
   std::lock_guard<std::mutex> lock(PlannerMutex());
   fftw_plan p = fftw_plan_many_dft_c2r(2, n, 1, in, in_embed, 1, 0, out, out_embed, 1, 0, flags);
   if (p == nullptr) throw Error("FFTW could not plan a 2D c2r transform");
+  return Plan(p);
+}
+
+Plan Plan::RealToComplexRows(int n, int rows, int row_stride, int complex_row_stride, double* in,
+                             fftw_complex* out, unsigned flags) {
+  std::lock_guard<std::mutex> lock(PlannerMutex());
+  fftw_plan p = fftw_plan_many_dft_r2c(1, &n, rows, in, nullptr, 1, row_stride, out, nullptr, 1,
+                                       complex_row_stride, flags);
+  if (p == nullptr) throw Error("FFTW could not plan 1D r2c transforms");
+  return Plan(p);
+}
+
+Plan Plan::ComplexToRealRows(int n, int rows, int row_stride, int complex_row_stride,
+                             fftw_complex* in, double* out, unsigned flags) {
+  std::lock_guard<std::mutex> lock(PlannerMutex());
+  fftw_plan p = fftw_plan_many_dft_c2r(1, &n, rows, in, nullptr, 1, complex_row_stride, out,
+                                       nullptr, 1, row_stride, flags);
+  if (p == nullptr) throw Error("FFTW could not plan 1D c2r transforms");
   return Plan(p);
 }
 

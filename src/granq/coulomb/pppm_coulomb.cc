@@ -1,11 +1,14 @@
 #include "granq/coulomb/pppm_coulomb.h"
 
+#include <omp.h>
+
 #include <algorithm>
 #include <array>
 #include <cmath>
 #include <limits>
 #include <numbers>
 
+#include "granq/coulomb/column_fft.h"
 #include "granq/coulomb/ewald_coulomb.h"
 #include "granq/error.h"
 
@@ -182,10 +185,15 @@ std::vector<int> FriendlySizes(int lo, int hi) {
 //    minimum image below 3 cells per side.
 //  - Spreading and interpolation (BM_SpreadInterpolate) per particle by order, ~1.3x more once
 //    the three fields outgrow the L2 cache, plus ~0.9 ns per mesh point (zeroing, ghost rows).
-//  - One forward and three inverse FFTs with the k-space passes (BM_MeshFfts, FFTW_ESTIMATE
-//    plans): ~12 ns per point at M = 32, +3.5 ns per doubling of M, 1.5x that for sizes that are
-//    not powers of two (the per-size spread of ESTIMATE plans is ~+-30 % about this).
-double ModelCost(Eigen::Index n, double length, double cutoff, int mesh, int order) {
+//  - One forward and three inverse FFTs with the k-space passes (BM_MeshFfts; rows by FFTW,
+//    columns by ColumnFft): ~12 ns per point at M = 32, +1.5 ns per doubling of M (+-25 %
+//    between sizes).
+struct Cost {
+  double real, mesh;
+  double total() const { return real + mesh; }
+};
+
+Cost ModelCost(Eigen::Index n, double length, double cutoff, int mesh, int order) {
   constexpr double kRealX[] = {0.0, 3.375, 8.0, 15.6, 27.0, 42.9, 64.0, 125.0};
   constexpr double kRealNs[] = {200.0, 220.0, 305.0, 500.0, 830.0, 1000.0, 1320.0, 2350.0};
   constexpr double kRealSlope = 17.5;
@@ -210,10 +218,8 @@ double ModelCost(Eigen::Index n, double length, double cutoff, int mesh, int ord
   const double field_bytes = 24.0 * points;  // three fields
   const double cache = 1.0 + 0.3 * std::clamp(std::log2(field_bytes / 1048576.0) / 3.0, 0.0, 1.0);
   const double stencil = particles * kStencilNs[order] * cache + 0.9 * points;
-  const bool power_of_two = (mesh & (mesh - 1)) == 0;
-  const double per_point =
-      std::max(6.0, 12.0 + 3.5 * std::log2(mesh / 32.0)) * (power_of_two ? 1.0 : 1.5);
-  return real + stencil + per_point * points;
+  const double per_point = std::max(6.0, 12.0 + 1.5 * std::log2(mesh / 32.0));
+  return {.real = real, .mesh = stencil + per_point * points};
 }
 
 // DH's functional Q (units 1 / length) of a mesh M in a box L, summed over the whole mesh with
@@ -362,6 +368,20 @@ template <int P>
   for (int d = P - 2; d >= 0; --d) w = w * f + *reinterpret_cast<const Lanes8*>(t.c[d]);
 }
 
+// ((t0 + t1) + (t2 + t3)) + ((t4 + t5) + t6) and so on: a fixed pairwise order.
+template <int P>
+[[gnu::always_inline]] inline void TreeSum(const Lanes8* t, Lanes8& sum) {
+  if constexpr (P == 1) {
+    sum = t[0];
+  } else {
+    constexpr int kHalf = (P + 1) / 2;
+    Lanes8 left, right;
+    TreeSum<kHalf>(t, left);
+    TreeSum<P - kHalf>(t + kHalf, right);
+    sum = left + right;
+  }
+}
+
 template <int P>
 [[gnu::always_inline]] inline void SpreadRange(const SpreadArgs& a, int begin, int end) {
   const pppm_detail::WeightTable& table = pppm_detail::WeightTableOf(P);
@@ -397,18 +417,29 @@ template <int P>
     Weights<P>(table, a.offset[3 * s + 1], wy);
     Weights<P>(table, a.offset[3 * s + 2], wz);
     const int fx = a.first[3 * s], fy = a.first[3 * s + 1], fz = a.first[3 * s + 2];
+    // Per plane, the P row terms are summed as a pairwise tree, then the planes in order: short
+    // dependency chains (a running sum over all P^2 rows was latency-bound).
+    int iy[P];
+    for (int j = 0; j < P; ++j) iy[j] = fy + j < m ? fy + j : fy + j - m;
     Lanes8 sx = {}, sy = {}, sz = {};
     for (int i = 0; i < P; ++i) {
       const int ix = fx + i < m ? fx + i : fx + i - m;
       const size_t plane = static_cast<size_t>(ix) * a.plane_stride + fz;
+      Lanes8 tx[P], ty[P], tz[P];
       for (int j = 0; j < P; ++j) {
-        const int iy = fy + j < m ? fy + j : fy + j - m;
-        const size_t row = plane + static_cast<size_t>(iy) * a.row_stride;
+        const size_t row = plane + static_cast<size_t>(iy[j]) * a.row_stride;
         const Lanes8 w = (wx[i] * wy[j]) * wz;
-        sx += w * *reinterpret_cast<const Lanes8*>(a.ex + row);
-        sy += w * *reinterpret_cast<const Lanes8*>(a.ey + row);
-        sz += w * *reinterpret_cast<const Lanes8*>(a.ez + row);
+        tx[j] = w * *reinterpret_cast<const Lanes8*>(a.ex + row);
+        ty[j] = w * *reinterpret_cast<const Lanes8*>(a.ey + row);
+        tz[j] = w * *reinterpret_cast<const Lanes8*>(a.ez + row);
       }
+      Lanes8 px, py, pz;
+      TreeSum<P>(tx, px);
+      TreeSum<P>(ty, py);
+      TreeSum<P>(tz, pz);
+      sx += px;
+      sy += py;
+      sz += pz;
     }
     auto sum = [](const Lanes8& v) {
       return ((v[0] + v[1]) + (v[2] + v[3])) + ((v[4] + v[5]) + (v[6] + v[7]));
@@ -567,11 +598,15 @@ PppmParameters TunePppm(double sum_q2, Eigen::Index n, double length, double abs
         if (a_max <= 0.0) continue;
         const double needed = std::max<double>(2 * order, length * alpha / a_max);
         if (needed > kMaxTunedMesh) continue;
-        // The smallest friendly size that is fine enough, or a larger one the model prefers
-        // (powers of two have the fastest FFTW_ESTIMATE plans).
+        // The smallest friendly size that is fine enough, or a slightly larger one if the model
+        // prefers it.
         const auto first = std::lower_bound(sizes.begin(), sizes.end(), std::ceil(needed));
         for (auto it = first; it != sizes.end() && *it <= 1.3 * *first; ++it) {
-          const double cost = ModelCost(n, length, cutoff, *it, order);
+          // Work on one thread plus the time of real space and mesh side by side on two (see
+          // concurrent_): the choice must not depend on the thread count, and this one is good
+          // for both.
+          const Cost parts = ModelCost(n, length, cutoff, *it, order);
+          const double cost = parts.total() + std::max(parts.real, parts.mesh);
           if (cost < best_cost) {
             best_cost = cost;
             best_mesh_target = mesh_target;
@@ -634,13 +669,23 @@ void PppmCoulomb::Configure(const PppmParameters& parameters) {
       RealSpaceTailEnergy(total_charge_, box_.Volume(), parameters.alpha, parameters.cutoff);
   real_space_ =
       std::make_unique<EwaldRealSpace>(box_, n, parameters.alpha, parameters.cutoff, threads_);
+  // Two threads: real space and mesh side by side, one thread each, when neither part is more
+  // than ~58 % of the modelled work (both single-threaded, no barriers; otherwise both parts
+  // split their loops between the threads, ~1.7x faster than one). Speed only: results are the
+  // same either way.
+  const Cost cost = ModelCost(n, box_.length, parameters.cutoff, parameters.mesh, p);
+  concurrent_ = threads_ == 2 && std::max(cost.real, cost.mesh) < 0.58 * cost.total();
+  team_ = threads_;
   // x-planes are padded so that their stride is an odd multiple of 64 bytes: with a stride that
   // is a multiple of 4 KiB (M = 128, 256 for the spectrum) the x-columns of the FFT and the p
   // planes of a stencil all fall into one cache set, which made M = 256 ten times slower.
   row_stride_ = m_ + kGhosts + 1;  // one spare point: rows of M + 8 doubles
   const int plane_points = m_ * row_stride_;
   real_stride_ = plane_points + (8 - plane_points % 16 + 16) % 16;  // = 8 mod 16 doubles
-  complex_stride_ = m_ * mz_ + (4 - (m_ * mz_) % 8 + 8) % 8;        // = 4 mod 8 complex
+  // Complex rows padded to whole batches of ColumnFft columns (the padding holds zeros).
+  constexpr int kBatch = fft::ColumnFft::kColumns;
+  complex_row_ = (mz_ + kBatch - 1) / kBatch * kBatch;
+  complex_stride_ = m_ * complex_row_ + 4;  // = 4 mod 8 complex
   // Charge spreading in chunks of consecutive x-planes (by the first plane of the stencil), an
   // even number of them, each >= p - 1 planes wide: a chunk's stencils reach into the next chunk
   // only, so the even chunks run in parallel, then the odd ones, and every mesh point adds its
@@ -657,15 +702,13 @@ void PppmCoulomb::Configure(const PppmParameters& parameters) {
   for (auto& f : field_) f = fftw::RealBuffer(real_size);
   rho_k_ = fftw::ComplexBuffer(complex_size);
   scratch_k_ = fftw::ComplexBuffer(complex_size);
-  // A 3D DFT is 2D DFTs of the x-planes followed by 1D DFTs along x of every (y, z) column.
-  // Columns go in batches of kColumnBlock consecutive (y, z) indices (the last batch holds the
-  // rest): batches then start 512 bytes apart, at the plane's SIMD alignment, which FFTW's
-  // new-array execute needs (planning FFTW_UNALIGNED instead made the column pass 2-3x slower).
+  // A 3D DFT is 1D DFTs along z of every row (r2c/c2r, FFTW), then along y and along x of every
+  // column, in batches of eight adjacent columns (ColumnFft, or FFTW for mesh sizes that are odd
+  // or have other prime factors). Every plane, row batch and column batch uses the same plan
+  // whichever thread runs it, so the result does not depend on the thread count.
   const int plane_real = real_stride_, plane_complex = complex_stride_;
-  const int columns = m_ * mz_;
-  column_block_ = std::min(kColumnBlock, columns);
-  column_batches_ = (columns + column_block_ - 1) / column_block_;
-  const int rest = columns - (column_batches_ - 1) * column_block_;
+  const int columns = m_ * complex_row_;
+  own_fft_ = m_ % 2 == 0 && fft::ColumnFft::Supported(m_);
   auto same_alignment = [](auto* base, int count, int step) {
     const int a = fftw_alignment_of(reinterpret_cast<double*>(base));
     for (int i = 1; i < count; ++i) {
@@ -677,24 +720,51 @@ void PppmCoulomb::Configure(const PppmParameters& parameters) {
   const bool planes_aligned = same_alignment(field_[0].data(), m_, plane_real) &&
                               same_alignment(rho_k_.data(), m_, plane_complex) &&
                               same_alignment(scratch_k_.data(), m_, plane_complex);
-  const bool columns_aligned = same_alignment(rho_k_.data(), column_batches_, column_block_) &&
-                               same_alignment(scratch_k_.data(), column_batches_, column_block_);
   const unsigned plane_flags = FFTW_ESTIMATE | (planes_aligned ? 0u : FFTW_UNALIGNED);
-  const unsigned column_flags = FFTW_ESTIMATE | (columns_aligned ? 0u : FFTW_UNALIGNED);
-  plane_forward_ = fftw::Plan::RealToComplex2d(m_, m_, row_stride_, field_[0].data(), rho_k_.data(),
-                                               plane_flags);
-  // FFTW_DESTROY_INPUT is the default for c2r; the scratch spectrum is rebuilt every time.
-  plane_backward_ = fftw::Plan::ComplexToReal2d(m_, m_, row_stride_, scratch_k_.data(),
-                                                field_[0].data(), plane_flags);
-  column_forward_ = fftw::Plan::ManyComplex1d(m_, column_block_, plane_complex, 1, rho_k_.data(),
-                                              FFTW_FORWARD, column_flags);
-  column_backward_ = fftw::Plan::ManyComplex1d(m_, column_block_, plane_complex, 1,
-                                               scratch_k_.data(), FFTW_BACKWARD, column_flags);
-  if (rest != column_block_) {
-    column_forward_rest_ = fftw::Plan::ManyComplex1d(m_, rest, plane_complex, 1, rho_k_.data(),
-                                                     FFTW_FORWARD, column_flags);
-    column_backward_rest_ = fftw::Plan::ManyComplex1d(m_, rest, plane_complex, 1, scratch_k_.data(),
-                                                      FFTW_BACKWARD, column_flags);
+  if (own_fft_) {
+    // Batches of the x pass: (row y, eight columns z) with z < M/2 + 1.
+    const int row_batches = (mz_ + kBatch - 1) / kBatch;
+    column_block_ = kBatch;
+    column_batches_ = m_ * row_batches;
+    column_first_.resize(column_batches_);
+    for (int b = 0; b < column_batches_; ++b) {
+      column_first_[b] = (b / row_batches) * complex_row_ + (b % row_batches) * kBatch;
+    }
+    plane_forward_ = fftw::Plan::RealToComplexRows(m_, m_, row_stride_, complex_row_,
+                                                   field_[0].data(), rho_k_.data(), plane_flags);
+    plane_backward_ = fftw::Plan::ComplexToRealRows(
+        m_, m_, row_stride_, complex_row_, scratch_k_.data(), field_[0].data(), plane_flags);
+    fft_forward_ = fft::ColumnFft(m_, FFTW_FORWARD);
+    fft_backward_ = fft::ColumnFft(m_, FFTW_BACKWARD);
+    fft_work_.clear();
+    for (int t = 0; t < threads_; ++t) fft_work_.emplace_back(fft_forward_.work_doubles());
+  } else {
+    // Columns go in batches of kColumnBlock consecutive (y, z) indices (the last batch holds
+    // the rest): batches then start 512 bytes apart, at the plane's SIMD alignment, which
+    // FFTW's new-array execute needs (FFTW_UNALIGNED made the column pass 2-3x slower).
+    column_block_ = std::min(kColumnBlock, columns);
+    column_batches_ = (columns + column_block_ - 1) / column_block_;
+    column_first_.resize(column_batches_);
+    for (int b = 0; b < column_batches_; ++b) column_first_[b] = b * column_block_;
+    const int rest = columns - (column_batches_ - 1) * column_block_;
+    const bool columns_aligned = same_alignment(rho_k_.data(), column_batches_, column_block_) &&
+                                 same_alignment(scratch_k_.data(), column_batches_, column_block_);
+    const unsigned column_flags = FFTW_ESTIMATE | (columns_aligned ? 0u : FFTW_UNALIGNED);
+    plane_forward_ = fftw::Plan::RealToComplex2d(m_, m_, row_stride_, complex_row_,
+                                                 field_[0].data(), rho_k_.data(), plane_flags);
+    // FFTW_DESTROY_INPUT is the default for c2r; the scratch spectrum is rebuilt every time.
+    plane_backward_ = fftw::Plan::ComplexToReal2d(m_, m_, row_stride_, complex_row_,
+                                                  scratch_k_.data(), field_[0].data(), plane_flags);
+    column_forward_ = fftw::Plan::ManyComplex1d(m_, column_block_, plane_complex, 1, rho_k_.data(),
+                                                FFTW_FORWARD, column_flags);
+    column_backward_ = fftw::Plan::ManyComplex1d(m_, column_block_, plane_complex, 1,
+                                                 scratch_k_.data(), FFTW_BACKWARD, column_flags);
+    if (rest != column_block_) {
+      column_forward_rest_ = fftw::Plan::ManyComplex1d(m_, rest, plane_complex, 1, rho_k_.data(),
+                                                       FFTW_FORWARD, column_flags);
+      column_backward_rest_ = fftw::Plan::ManyComplex1d(
+          m_, rest, plane_complex, 1, scratch_k_.data(), FFTW_BACKWARD, column_flags);
+    }
   }
   // ik operator: k = 2 pi n / L with n in (-M/2, M/2]; the Nyquist mode n = M/2 is its own
   // conjugate partner, so an odd derivative there must vanish for the transform to be real.
@@ -710,10 +780,11 @@ void PppmCoulomb::Configure(const PppmParameters& parameters) {
   column_kz_.resize(columns);
   column_weight_.resize(columns);
   for (int col = 0; col < columns; ++col) {
-    const int iy = col / mz_, iz = col % mz_;
-    column_ky_[col] = k_derivative_[iy];
-    column_kz_[col] = k_derivative_[iz];
-    column_weight_[col] = (iz == 0 || 2 * iz == m_) ? 1.0 : 2.0;
+    const int iy = col / complex_row_, iz = col % complex_row_;
+    const bool mode = iz < mz_;  // not padding
+    column_ky_[col] = mode ? k_derivative_[iy] : 0.0;
+    column_kz_[col] = mode ? k_derivative_[iz] : 0.0;
+    column_weight_[col] = !mode ? 0.0 : (iz == 0 || 2 * iz == m_) ? 1.0 : 2.0;
   }
   batch_energy_.assign(column_batches_, 0.0);
   first_.assign(static_cast<size_t>(n) * 3, 0);
@@ -770,12 +841,12 @@ void PppmCoulomb::ComputeInfluenceFunction() {
   self_energy_shift_ = -sum_q2_ * self_sum / (2.0 * box_.Volume());
 
   const double inv_volume = 1.0 / box_.Volume();
-  influence_.resize(static_cast<size_t>(m_) * m_ * mz_);
+  influence_.assign(static_cast<size_t>(m_) * m_ * complex_row_, 0.0);
   auto magnitude = [&](int i) { return i <= half ? i : m_ - i; };
   for (int ix = 0; ix < m_; ++ix) {
     for (int iy = 0; iy < m_; ++iy) {
       for (int iz = 0; iz < mz_; ++iz) {
-        influence_[(static_cast<size_t>(ix) * m_ + iy) * mz_ + iz] =
+        influence_[(static_cast<size_t>(ix) * m_ + iy) * complex_row_ + iz] =
             table[at(magnitude(ix), magnitude(iy), iz)] * inv_volume;
       }
     }
@@ -786,11 +857,23 @@ double PppmCoulomb::ComputeForces(const Eigen::ArrayX3d& position, Eigen::ArrayX
   const Eigen::Index n = position.rows();
   if (n != charge_.size()) throw Error("PPPM solver built for another particle count");
   force.setZero(n, 3);
-  const double real_energy = real_space_->AddForces(position, charge_, force);
-  AssignCharges(position);
-  const double mesh_energy = ForwardTransform();
-  for (int d = 0; d < 3; ++d) FieldComponent(d);
-  InterpolateForces(force);
+  double real_energy = 0.0, mesh_energy = 0.0;
+  if (concurrent_) {
+    // Real space on one thread, the mesh on the other (see the header); each part computes
+    // exactly what it computes with any other team, so the result is the same.
+    team_ = 1;
+#pragma omp parallel num_threads(2)
+    {
+      const int thread = omp_get_thread_num(), team = omp_get_num_threads();
+      if (thread == 0) real_energy = real_space_->AddForces(position, charge_, force, 1);
+      if (thread == 1 || team == 1) mesh_energy = MeshForces(position);
+    }
+    team_ = threads_;
+  } else {
+    real_energy = real_space_->AddForces(position, charge_, force);
+    mesh_energy = MeshForces(position);
+  }
+  AddMeshForces(force);
   const double alpha = parameters_.alpha;
   const double self_energy = -alpha / std::sqrt(kPi) * sum_q2_;
   const double background =
@@ -842,7 +925,7 @@ void PppmCoulomb::AssignCharges(const Eigen::ArrayX3d& position) {
                         .offset = offset,
                         .charge = sorted_charge_.data(),
                         .rho = rho};
-#pragma omp parallel num_threads(threads_)
+#pragma omp parallel num_threads(team_)
   {
 #pragma omp for schedule(static)
     for (int s = 0; s < n; ++s) {
@@ -881,27 +964,39 @@ void PppmCoulomb::AssignCharges(const Eigen::ArrayX3d& position) {
 
 double PppmCoulomb::ForwardTransform() {
   const int m = m_, plane_real = real_stride_, plane_complex = complex_stride_;
-  const int columns = m_ * mz_, block = column_block_, batches = column_batches_;
-  const size_t plane_modes = static_cast<size_t>(m_) * mz_;
+  const int batches = column_batches_;
+  const size_t plane_modes = static_cast<size_t>(m_) * complex_row_;
+  const int columns = m_ * complex_row_;
   double* in = field_[0].data();
   fftw_complex* out = rho_k_.data();
   const double* g = influence_.data();
   const double* weight = column_weight_.data();
-#pragma omp parallel num_threads(threads_)
+#pragma omp parallel num_threads(team_)
   {
+    double* work = own_fft_ ? fft_work_[omp_get_thread_num()].data() : nullptr;
 #pragma omp for schedule(static)
     for (int ix = 0; ix < m; ++ix) {
-      plane_forward_.ExecuteR2c(in + static_cast<size_t>(ix) * plane_real,
-                                out + static_cast<size_t>(ix) * plane_complex);
+      fftw_complex* plane = out + static_cast<size_t>(ix) * plane_complex;
+      plane_forward_.ExecuteR2c(in + static_cast<size_t>(ix) * plane_real, plane);
+      if (own_fft_) {
+        for (int z = 0; z < mz_; z += fft::ColumnFft::kColumns) {
+          fft_forward_.Execute(plane + z, complex_row_, work);
+        }
+      }
     }
     // Each batch of columns: the x transforms, then, while it is in cache, the influence
     // function, E_mesh = (1 / 2V) sum_k G |Q^|^2 over the full spectrum, and Q^ *= G / V (once
     // for the three field components).
 #pragma omp for schedule(static)
     for (int b = 0; b < batches; ++b) {
-      const int first = b * block, count = std::min(block, columns - first);
+      const int first = column_first_[b], count = std::min(column_block_, columns - first);
       fftw_complex* column = out + first;
-      (count == block ? column_forward_ : column_forward_rest_).ExecuteDft(column, column);
+      if (own_fft_) {
+        batch_energy_[b] = fft_forward_.ExecuteInfluence(column, plane_complex, g + first,
+                                                         plane_modes, weight + first, work);
+        continue;
+      }
+      (count == column_block_ ? column_forward_ : column_forward_rest_).ExecuteDft(column, column);
       double e = 0.0;
       for (int ix = 0; ix < m; ++ix) {
         fftw_complex* c = out + static_cast<size_t>(ix) * plane_complex + first;
@@ -925,17 +1020,24 @@ double PppmCoulomb::ForwardTransform() {
 // batch of columns gets its derivative and x transforms in one go, then the planes.
 void PppmCoulomb::FieldComponent(int d) {
   const int m = m_, plane_real = real_stride_, plane_complex = complex_stride_;
-  const int columns = m_ * mz_, block = column_block_, batches = column_batches_;
+  const int batches = column_batches_;
+  const int columns = m_ * complex_row_;
   const fftw_complex* rho_k = rho_k_.data();
   fftw_complex* scratch = scratch_k_.data();
   double* field = field_[d].data();
   const double* kd = k_derivative_.data();
   const double* kcol = d == 1 ? column_ky_.data() : column_kz_.data();
-#pragma omp parallel num_threads(threads_)
+#pragma omp parallel num_threads(team_)
   {
+    double* work = own_fft_ ? fft_work_[omp_get_thread_num()].data() : nullptr;
 #pragma omp for schedule(static)
     for (int b = 0; b < batches; ++b) {
-      const int first = b * block, count = std::min(block, columns - first);
+      const int first = column_first_[b], count = std::min(column_block_, columns - first);
+      if (own_fft_) {
+        fft_backward_.ExecuteDerivative(rho_k + first, scratch + first, plane_complex,
+                                        d == 0 ? kd : nullptr, kcol + first, work);
+        continue;
+      }
       for (int ix = 0; ix < m; ++ix) {
         const size_t offset = static_cast<size_t>(ix) * plane_complex + first;
         const fftw_complex* c = rho_k + offset;
@@ -955,12 +1057,19 @@ void PppmCoulomb::FieldComponent(int d) {
         }
       }
       fftw_complex* column = scratch + first;
-      (count == block ? column_backward_ : column_backward_rest_).ExecuteDft(column, column);
+      (count == column_block_ ? column_backward_ : column_backward_rest_)
+          .ExecuteDft(column, column);
     }
 #pragma omp for schedule(static)
     for (int ix = 0; ix < m; ++ix) {
       double* plane = field + static_cast<size_t>(ix) * plane_real;
-      plane_backward_.ExecuteC2r(scratch + static_cast<size_t>(ix) * plane_complex, plane);
+      fftw_complex* spectrum = scratch + static_cast<size_t>(ix) * plane_complex;
+      if (own_fft_) {
+        for (int z = 0; z < mz_; z += fft::ColumnFft::kColumns) {
+          fft_backward_.Execute(spectrum + z, complex_row_, work);
+        }
+      }
+      plane_backward_.ExecuteC2r(spectrum, plane);
       // Ghost points: the periodic images the interpolation stencils read past the row end.
       for (int iy = 0; iy < m; ++iy) {
         double* row = plane + static_cast<size_t>(iy) * row_stride_;
@@ -970,8 +1079,8 @@ void PppmCoulomb::FieldComponent(int d) {
   }
 }
 
-void PppmCoulomb::InterpolateForces(Eigen::ArrayX3d& force) const {
-  const int n = static_cast<int>(force.rows());
+void PppmCoulomb::InterpolateForces() {
+  const int n = static_cast<int>(charge_.size());
   const InterpolateArgs args{.mesh = m_,
                              .order = parameters_.order,
                              .row_stride = row_stride_,
@@ -990,19 +1099,29 @@ void PppmCoulomb::InterpolateForces(Eigen::ArrayX3d& force) const {
   // added by particle index (so that no two threads write to one cache line): any split is fine.
   constexpr int kBlock = 256;
   const int blocks = (n + kBlock - 1) / kBlock;
+#pragma omp parallel for schedule(static) num_threads(team_)
+  for (int b = 0; b < blocks; ++b) {
+    InterpolateFields(args, b * kBlock, std::min(n, (b + 1) * kBlock));
+  }
+}
+
+double PppmCoulomb::MeshForces(const Eigen::ArrayX3d& position) {
+  AssignCharges(position);
+  const double energy = ForwardTransform();
+  for (int d = 0; d < 3; ++d) FieldComponent(d);
+  InterpolateForces();
+  return energy;
+}
+
+void PppmCoulomb::AddMeshForces(Eigen::ArrayX3d& force) const {
+  const int n = static_cast<int>(force.rows());
   const int* slot_of = slot_of_.data();
 #pragma omp parallel num_threads(threads_)
-  {
+  for (int d = 0; d < 3; ++d) {
+    const double* f = mesh_force_[d].data();
+    double* out = &force(0, d);
 #pragma omp for schedule(static)
-    for (int b = 0; b < blocks; ++b) {
-      InterpolateFields(args, b * kBlock, std::min(n, (b + 1) * kBlock));
-    }
-    for (int d = 0; d < 3; ++d) {
-      const double* f = mesh_force_[d].data();
-      double* out = &force(0, d);
-#pragma omp for schedule(static)
-      for (int i = 0; i < n; ++i) out[i] += f[slot_of[i]];
-    }
+    for (int i = 0; i < n; ++i) out[i] += f[slot_of[i]];
   }
 }
 

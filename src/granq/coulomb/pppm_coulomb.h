@@ -42,6 +42,7 @@
 #include <memory>
 #include <vector>
 
+#include "granq/coulomb/column_fft.h"
 #include "granq/coulomb/coulomb_solver.h"
 #include "granq/coulomb/ewald_real_space.h"
 #include "granq/coulomb/fftw_plan.h"
@@ -129,13 +130,17 @@ class PppmCoulomb final : public CoulombSolver {
   // The phases of ComputeForces after the real-space sum, in order.
   double ForwardTransform();           // charge mesh field_[0] -> G rho_k_ / V; returns E_mesh
   void FieldComponent(int component);  // -i k_a rho_k_ -> field_[component] (3 per step)
-  void InterpolateForces(Eigen::ArrayX3d& force) const;
+  void InterpolateForces();            // fields -> mesh_force_ (by slot)
+  double MeshForces(const Eigen::ArrayX3d& position);  // the four phases; returns E_mesh
+  void AddMeshForces(Eigen::ArrayX3d& force) const;    // force += mesh_force_ (by particle)
   // Runs the phases one by one for the kernel benchmarks (tests/benchmarks/kernel_benchmark.cc).
   friend struct PppmPhaseAccess;
 
   PeriodicBox box_;
   Eigen::ArrayXd charge_;
   int threads_;
+  int team_ = 1;             // threads of the mesh phases: threads_, or 1 beside the real space
+  bool concurrent_ = false;  // real space and mesh on one thread each (threads_ == 2)
   double sum_q2_ = 0.0, total_charge_ = 0.0;
   PppmParameters parameters_;
   double estimated_absolute_error_ = 0.0;
@@ -153,7 +158,8 @@ class PppmCoulomb final : public CoulombSolver {
   static constexpr int kGhosts = pppm_detail::kWeightLanes - 1;
   int m_ = 0, mz_ = 0;                        // M and M/2 + 1
   int row_stride_ = 0;                        // M + kGhosts, rounded up
-  int real_stride_ = 0, complex_stride_ = 0;  // x-plane strides, >= M row_stride_, M (M/2 + 1)
+  int complex_row_ = 0;                       // M/2 + 1 rounded up to whole column batches
+  int real_stride_ = 0, complex_stride_ = 0;  // x-plane strides, >= M row_stride_, M complex_row_
   std::vector<int> spread_chunk_;             // first x-plane of each spreading chunk, then M
   fftw::RealBuffer field_[3];
   fftw::ComplexBuffer rho_k_, scratch_k_;
@@ -163,8 +169,12 @@ class PppmCoulomb final : public CoulombSolver {
   fftw::Plan plane_forward_, plane_backward_, column_forward_, column_backward_;
   fftw::Plan column_forward_rest_, column_backward_rest_;  // for a shorter last batch
   static constexpr int kColumnBlock = 32;
-  int column_block_ = 0;    // columns (consecutive (y, z) indices) per batch
-  int column_batches_ = 0;  // batches, the last one possibly shorter
+  bool own_fft_ = false;  // y and x passes by ColumnFft (even M, factors 2, 3, 5, 7)
+  fft::ColumnFft fft_forward_, fft_backward_;
+  std::vector<fftw::RealBuffer> fft_work_;  // per thread
+  int column_block_ = 0;                    // columns (consecutive (y, z) indices) per batch
+  int column_batches_ = 0;                  // batches, the last one possibly shorter
+  std::vector<int> column_first_;           // first column of each batch
   std::vector<double> column_ky_, column_kz_, column_weight_;  // per column (y, z)
   std::vector<double> batch_energy_;                           // per-batch partial sums of E_mesh
   std::vector<double> influence_;                              // G(k) / V on the half spectrum
@@ -180,7 +190,7 @@ class PppmCoulomb final : public CoulombSolver {
   std::vector<int> bucket_start_, bucket_cursor_;  // M^2 + 1 line offsets, write cursors
   std::vector<int> bucket_order_;                  // slot -> particle index
   std::vector<int> slot_of_;                       // particle index -> slot
-  mutable std::vector<double> mesh_force_[3];      // per slot, from InterpolateForces
+  std::vector<double> mesh_force_[3];              // per slot, from InterpolateForces
 };
 
 }  // namespace granq

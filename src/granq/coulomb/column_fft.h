@@ -1,0 +1,55 @@
+// Complex DFTs along a strided axis of a 3D array, eight adjacent columns at a time: the columns
+// are the SIMD lanes, so every butterfly is plain 8-wide vector arithmetic (GCC vector
+// extensions: one zmm, two ymm or four xmm registers, the same lane-wise operations in each), and
+// no transform needs shuffles inside it. Mixed-radix Stockham autosort (radix 2, 3, 4, 5, 7) on a
+// deinterleaved copy in `work`, twiddles from std::cos/sin at construction. PppmCoulomb uses it
+// for the y and x passes of its 3D transforms, where FFTW_ESTIMATE's strided plans were 2-5x
+// slower than FFTW_MEASURE's and MEASURE is not reproducible between processes.
+//
+// Determinism: a fixed sequence of IEEE operations per lane, no FMA contraction (engine
+// flags), compiled for AVX-512, AVX2 and baseline x86-64 (target_clones) with identical results.
+#pragma once
+
+#include <fftw3.h>
+
+#include <cstddef>
+#include <vector>
+
+namespace granq::fft {
+
+class ColumnFft {
+ public:
+  static constexpr int kColumns = 8;
+
+  // Whether n (>= 1) is a product of 2, 3, 5 and 7.
+  static bool Supported(int n);
+
+  ColumnFft() = default;
+  // Unnormalised DFTs of length n: out_k = sum_t in_t exp(sign 2 pi i t k / n), sign -1 (FFTW's
+  // forward) or +1 (backward). Throws Error if n is not Supported.
+  ColumnFft(int n, int sign);
+
+  // In place on kColumns adjacent columns: element t of column c is data[t * stride + c].
+  // `work` holds work_doubles() doubles.
+  void Execute(fftw_complex* data, std::ptrdiff_t stride, double* work) const;
+  // From `in` to `out` (same layout), the input first multiplied by -i k with k = k_element[t]
+  // (if given) or k_column[c] (the ik derivative of PPPM's field).
+  void ExecuteDerivative(const fftw_complex* in, fftw_complex* out, std::ptrdiff_t stride,
+                         const double* k_element, const double* k_column, double* work) const;
+  // In place, the output then multiplied by g[t * g_stride + c]; returns
+  // sum_{t, c} weight[c] g |out|^2 (before the multiplication), summed per column over t, then
+  // over the columns in order.
+  double ExecuteInfluence(fftw_complex* data, std::ptrdiff_t stride, const double* g,
+                          std::ptrdiff_t g_stride, const double* weight, double* work) const;
+
+  int size() const { return n_; }
+  std::size_t work_doubles() const { return 4 * static_cast<std::size_t>(n_) * kColumns; }
+
+ private:
+  int n_ = 0;
+  int sign_ = -1;
+  std::vector<int> radix_;       // stages, in order
+  std::vector<double> twiddle_;  // per stage, p = 0..m-1, u = 1..r-1: cos, sin
+};
+
+}  // namespace granq::fft
