@@ -3,6 +3,7 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <array>
 #include <cmath>
 #include <complex>
@@ -62,6 +63,52 @@ TEST(ColumnFft, MatchesDirectDft) {
         }
       }
     }
+  }
+}
+
+TEST(RowFft, MatchesFftwRealTransforms) {
+  Random rng(12, RandomPurpose::kPlacement);
+  for (int m : {2,  4,  6,  8,  10, 12, 14, 16, 20, 24, 28, 30,  32,
+                40, 42, 48, 50, 54, 56, 60, 64, 90, 96, 98, 128, 200}) {
+    constexpr int kRows = fft::ColumnFft::kColumns;
+    const int mz = m / 2 + 1, complex_row = (mz + 7) / 8 * 8, real_row = m + 8;
+    std::vector<double> real(kRows * real_row), back(kRows * real_row, 0.0);
+    for (double& v : real) v = rng.Uniform() - 0.5;
+    std::vector<std::array<double, 2>> spectrum(kRows * complex_row), expected(mz);
+    fft::RowFft plan(m);
+    std::vector<double> work(plan.work_doubles());
+    plan.Forward(real.data(), real_row, reinterpret_cast<fftw_complex*>(spectrum.data()),
+                 complex_row, work.data());
+    std::vector<double> row(m);
+    double worst = 0.0;
+    for (int l = 0; l < kRows; ++l) {
+      std::copy(real.begin() + l * real_row, real.begin() + l * real_row + m, row.begin());
+      fftw_plan f = fftw_plan_dft_r2c_1d(
+          m, row.data(), reinterpret_cast<fftw_complex*>(expected.data()), FFTW_ESTIMATE);
+      fftw_execute(f);
+      fftw_destroy_plan(f);
+      for (int k = 0; k < mz; ++k) {
+        for (int c = 0; c < 2; ++c) {
+          worst = std::max(worst, std::abs(spectrum[l * complex_row + k][c] - expected[k][c]));
+        }
+      }
+    }
+    EXPECT_LT(worst, 1e-13 * m) << "forward, m " << m;
+    // Backward against FFTW's c2r of the same spectrum (which it destroys: a copy).
+    plan.Backward(reinterpret_cast<const fftw_complex*>(spectrum.data()), complex_row, back.data(),
+                  real_row, work.data());
+    worst = 0.0;
+    for (int l = 0; l < kRows; ++l) {
+      std::vector<std::array<double, 2>> input(spectrum.begin() + l * complex_row,
+                                               spectrum.begin() + l * complex_row + mz);
+      fftw_plan b = fftw_plan_dft_c2r_1d(m, reinterpret_cast<fftw_complex*>(input.data()),
+                                         row.data(), FFTW_ESTIMATE);
+      fftw_execute(b);
+      fftw_destroy_plan(b);
+      for (int z = 0; z < m; ++z)
+        worst = std::max(worst, std::abs(back[l * real_row + z] - row[z]));
+    }
+    EXPECT_LT(worst, 1e-13 * m * m) << "backward, m " << m;
   }
 }
 

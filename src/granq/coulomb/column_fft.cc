@@ -135,34 +135,14 @@ template <int R>
   }
 }
 
-__attribute__((target_clones("arch=x86-64-v4", "arch=x86-64-v3", "default"))) double Run(
-    const Plan& plan, const fftw_complex* in, fftw_complex* data, std::ptrdiff_t stride,
-    double* work) {
+// The stages on the deinterleaved input in work (a_re, a_im = work[0, n), work[n, 2n));
+// *re, *im point to the result (a or b, by the parity of the number of stages).
+[[gnu::always_inline]] inline void Core(const Plan& plan, double* work, LanesU** re, LanesU** im) {
   const int n = plan.n;
   LanesU* a_re = reinterpret_cast<LanesU*>(work);
   LanesU* a_im = a_re + n;
   LanesU* b_re = a_im + n;
   LanesU* b_im = b_re + n;
-  const Mask even = {0, 2, 4, 6, 8, 10, 12, 14}, odd = {1, 3, 5, 7, 9, 11, 13, 15};
-  const Lanes k_column =
-      plan.k_column != nullptr ? *reinterpret_cast<const LanesU*>(plan.k_column) : Lanes{};
-  for (int t = 0; t < n; ++t) {
-    const double* p = reinterpret_cast<const double*>(in + t * stride);
-    const Lanes lo = *reinterpret_cast<const LanesU*>(p);
-    const Lanes hi = *reinterpret_cast<const LanesU*>(p + 8);
-    const Lanes re = __builtin_shuffle(lo, hi, even), im = __builtin_shuffle(lo, hi, odd);
-    if (plan.k_element != nullptr) {
-      const double k = plan.k_element[t];  // (-i k)(re + i im) = k im - i k re
-      a_re[t] = k * im;
-      a_im[t] = -k * re;
-    } else if (plan.k_column != nullptr) {
-      a_re[t] = k_column * im;
-      a_im[t] = -k_column * re;
-    } else {
-      a_re[t] = re;
-      a_im[t] = im;
-    }
-  }
   LanesU *sre = a_re, *sim = a_im, *dre = b_re, *dim = b_im;
   int n_cur = n, s = 1;
   const double* twiddle = plan.twiddle;
@@ -191,6 +171,60 @@ __attribute__((target_clones("arch=x86-64-v4", "arch=x86-64-v3", "default"))) do
     n_cur /= r;
     s *= r;
   }
+  *re = sre;
+  *im = sim;
+}
+
+// 8 x 8 transpose: out[j][l] = in[l][j].
+[[gnu::always_inline]] inline void Transpose(Lanes* v) {
+  const Mask lo1 = {0, 8, 2, 10, 4, 12, 6, 14}, hi1 = {1, 9, 3, 11, 5, 13, 7, 15};
+  const Mask lo2 = {0, 1, 8, 9, 4, 5, 12, 13}, hi2 = {2, 3, 10, 11, 6, 7, 14, 15};
+  const Mask lo4 = {0, 1, 2, 3, 8, 9, 10, 11}, hi4 = {4, 5, 6, 7, 12, 13, 14, 15};
+  Lanes a[8], b[8];
+  for (int i = 0; i < 8; i += 2) {
+    a[i] = __builtin_shuffle(v[i], v[i + 1], lo1);
+    a[i + 1] = __builtin_shuffle(v[i], v[i + 1], hi1);
+  }
+  for (int i = 0; i < 8; i += 4) {
+    for (int j = 0; j < 2; ++j) {
+      b[i + j] = __builtin_shuffle(a[i + j], a[i + j + 2], lo2);
+      b[i + j + 2] = __builtin_shuffle(a[i + j], a[i + j + 2], hi2);
+    }
+  }
+  for (int j = 0; j < 4; ++j) {
+    v[j] = __builtin_shuffle(b[j], b[j + 4], lo4);
+    v[j + 4] = __builtin_shuffle(b[j], b[j + 4], hi4);
+  }
+}
+
+__attribute__((target_clones("arch=x86-64-v4", "arch=x86-64-v3", "default"))) double Run(
+    const Plan& plan, const fftw_complex* in, fftw_complex* data, std::ptrdiff_t stride,
+    double* work) {
+  const int n = plan.n;
+  LanesU* a_re = reinterpret_cast<LanesU*>(work);
+  LanesU* a_im = a_re + n;
+  const Mask even = {0, 2, 4, 6, 8, 10, 12, 14}, odd = {1, 3, 5, 7, 9, 11, 13, 15};
+  const Lanes k_column =
+      plan.k_column != nullptr ? *reinterpret_cast<const LanesU*>(plan.k_column) : Lanes{};
+  for (int t = 0; t < n; ++t) {
+    const double* p = reinterpret_cast<const double*>(in + t * stride);
+    const Lanes lo = *reinterpret_cast<const LanesU*>(p);
+    const Lanes hi = *reinterpret_cast<const LanesU*>(p + 8);
+    const Lanes re = __builtin_shuffle(lo, hi, even), im = __builtin_shuffle(lo, hi, odd);
+    if (plan.k_element != nullptr) {
+      const double k = plan.k_element[t];  // (-i k)(re + i im) = k im - i k re
+      a_re[t] = k * im;
+      a_im[t] = -k * re;
+    } else if (plan.k_column != nullptr) {
+      a_re[t] = k_column * im;
+      a_im[t] = -k_column * re;
+    } else {
+      a_re[t] = re;
+      a_im[t] = im;
+    }
+  }
+  LanesU *sre, *sim;
+  Core(plan, work, &sre, &sim);
   const Mask lo_mask = {0, 8, 1, 9, 2, 10, 3, 11}, hi_mask = {4, 12, 5, 13, 6, 14, 7, 15};
   Lanes energy = {};
   const Lanes weight =
@@ -210,6 +244,102 @@ __attribute__((target_clones("arch=x86-64-v4", "arch=x86-64-v3", "default"))) do
   double sum = 0.0;
   for (int c = 0; c < 8; ++c) sum += energy[c];
   return sum;
+}
+
+// Real rows: the r2c of length M = 2N as a complex DFT of length N of z_n = x_2n + i x_2n+1,
+//   X_k = (Z_k + Z*_{N-k}) / 2 - (i / 2) W^k (Z_k - Z*_{N-k}),  W = exp(-2 pi i / M), k = 0..N,
+// and its inverse Z_k = (X_k + X*_{N-k}) + i W^{-k} (X_k - X*_{N-k}) (imaginary parts of X_0 and
+// X_N ignored, as by FFTW's c2r), x_2n + i x_2n+1 = sum_k Z_k exp(2 pi i k n / N). Eight rows
+// are the lanes, brought in and out by 8 x 8 transposes.
+struct RowPlan {
+  Plan core;        // length N
+  const double* w;  // W^k, k = 0..N: cos, sin (forward sign)
+};
+
+__attribute__((target_clones("arch=x86-64-v4", "arch=x86-64-v3", "default"))) void RowsForward(
+    const RowPlan& plan, const double* real, std::ptrdiff_t real_stride, fftw_complex* out,
+    std::ptrdiff_t out_stride, double* work) {
+  const int n = plan.core.n, m = 2 * n;
+  LanesU* a_re = reinterpret_cast<LanesU*>(work);
+  LanesU* a_im = a_re + n;
+  for (int z = 0; z < m; z += 8) {  // rows hold >= 8 readable doubles past M
+    Lanes v[8];
+    for (int l = 0; l < 8; ++l) v[l] = *reinterpret_cast<const LanesU*>(real + l * real_stride + z);
+    Transpose(v);
+    for (int j = 0; j < 8 && z + j < m; j += 2) {
+      a_re[(z + j) / 2] = v[j];
+      a_im[(z + j) / 2] = v[j + 1];
+    }
+  }
+  LanesU *zr, *zi;
+  Core(plan.core, work, &zr, &zi);
+  // X_k for k = 0..N in blocks of four complex, transposed back to the rows (complex rows hold
+  // whole blocks).
+  for (int k0 = 0; k0 <= n; k0 += 4) {
+    Lanes v[8];
+    for (int j = 0; j < 4; ++j) {
+      const int k = k0 + j;
+      if (k > n) {
+        v[2 * j] = v[2 * j + 1] = Lanes{};
+        continue;
+      }
+      const int kk = k == n ? 0 : k, nk = k == 0 ? 0 : n - k;           // Z_N = Z_0
+      const Lanes ar = zr[kk], ai = zi[kk], br = zr[nk], bi = -zi[nk];  // Z_k, Z*_{N-k}
+      const Lanes sr = ar + br, si = ai + bi, dr = ar - br, di = ai - bi;
+      const double c = plan.w[2 * k], s = plan.w[2 * k + 1];
+      // -(i/2) W^k d = (1/2) (c di + s dr) - (i/2) (c dr - s di)
+      v[2 * j] = 0.5 * (sr + (c * di + s * dr));
+      v[2 * j + 1] = 0.5 * (si - (c * dr - s * di));
+    }
+    Transpose(v);
+    for (int l = 0; l < 8; ++l) {
+      *reinterpret_cast<LanesU*>(reinterpret_cast<double*>(out + l * out_stride + k0)) = v[l];
+    }
+  }
+}
+
+__attribute__((target_clones("arch=x86-64-v4", "arch=x86-64-v3", "default"))) void RowsBackward(
+    const RowPlan& plan, const fftw_complex* in, std::ptrdiff_t in_stride, double* real,
+    std::ptrdiff_t real_stride, double* work) {
+  const int n = plan.core.n, m = 2 * n;
+  LanesU* a_re = reinterpret_cast<LanesU*>(work);
+  LanesU* a_im = a_re + n;
+  LanesU* x_re = a_im + 3 * n;  // after the core's two buffers
+  LanesU* x_im = x_re + (n + 4);
+  for (int k0 = 0; k0 <= n; k0 += 4) {
+    Lanes v[8];
+    for (int l = 0; l < 8; ++l) {
+      v[l] = *reinterpret_cast<const LanesU*>(
+          reinterpret_cast<const double*>(in + l * in_stride + k0));
+    }
+    Transpose(v);
+    for (int j = 0; j < 4; ++j) {
+      x_re[k0 + j] = v[2 * j];
+      x_im[k0 + j] = v[2 * j + 1];
+    }
+  }
+  x_im[0] = Lanes{};
+  x_im[n] = Lanes{};
+  for (int k = 0; k < n; ++k) {
+    const Lanes ar = x_re[k], ai = x_im[k], br = x_re[n - k], bi = -x_im[n - k];
+    const Lanes sr = ar + br, si = ai + bi, dr = ar - br, di = ai - bi;
+    const double c = plan.w[2 * k], s = -plan.w[2 * k + 1];  // W^-k
+    // i W^-k d = i (c + i s)(dr + i di) = -(s dr + c di) + i (c dr - s di)
+    a_re[k] = sr - (s * dr + c * di);
+    a_im[k] = si + (c * dr - s * di);
+  }
+  LanesU *zr, *zi;
+  Core(plan.core, work, &zr, &zi);
+  for (int z = 0; z < m; z += 8) {  // rows hold >= 8 writable doubles past M
+    Lanes v[8];
+    for (int j = 0; j < 8; j += 2) {
+      const int t = (z + j) / 2;
+      v[j] = t < n ? Lanes(zr[t]) : Lanes{};
+      v[j + 1] = t < n ? Lanes(zi[t]) : Lanes{};
+    }
+    Transpose(v);
+    for (int l = 0; l < 8; ++l) *reinterpret_cast<LanesU*>(real + l * real_stride + z) = v[l];
+  }
 }
 
 }  // namespace
@@ -281,6 +411,45 @@ double ColumnFft::ExecuteInfluence(fftw_complex* data, std::ptrdiff_t stride, co
                   .g_stride = g_stride,
                   .weight = weight};
   return Run(plan, data, data, stride, work);
+}
+
+}  // namespace granq::fft
+
+namespace granq::fft {
+
+RowFft::RowFft(int m) : m_(m) {
+  if (m % 2 != 0 || !ColumnFft::Supported(m / 2)) {
+    throw Error("RowFft: the length must be even, its half a product of 2, 3, 5 and 7");
+  }
+  forward_ = ColumnFft(m / 2, -1);
+  backward_ = ColumnFft(m / 2, +1);
+  for (int k = 0; k <= m / 2; ++k) {
+    const double angle = -2.0 * std::numbers::pi * k / m;  // W^k, forward sign
+    w_.push_back(std::cos(angle));
+    w_.push_back(std::sin(angle));
+  }
+}
+
+void RowFft::Forward(const double* real, std::ptrdiff_t real_stride, fftw_complex* out,
+                     std::ptrdiff_t out_stride, double* work) const {
+  const RowPlan plan{.core = {.n = forward_.n_,
+                              .sign = forward_.sign_,
+                              .stages = static_cast<int>(forward_.radix_.size()),
+                              .radix = forward_.radix_.data(),
+                              .twiddle = forward_.twiddle_.data()},
+                     .w = w_.data()};
+  RowsForward(plan, real, real_stride, out, out_stride, work);
+}
+
+void RowFft::Backward(const fftw_complex* in, std::ptrdiff_t in_stride, double* real,
+                      std::ptrdiff_t real_stride, double* work) const {
+  const RowPlan plan{.core = {.n = backward_.n_,
+                              .sign = backward_.sign_,
+                              .stages = static_cast<int>(backward_.radix_.size()),
+                              .radix = backward_.radix_.data(),
+                              .twiddle = backward_.twiddle_.data()},
+                     .w = w_.data()};
+  RowsBackward(plan, in, in_stride, real, real_stride, work);
 }
 
 }  // namespace granq::fft

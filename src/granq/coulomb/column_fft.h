@@ -46,10 +46,36 @@ class ColumnFft {
   std::size_t work_doubles() const { return 4 * static_cast<std::size_t>(n_) * kColumns; }
 
  private:
+  friend class RowFft;
   int n_ = 0;
   int sign_ = -1;
   std::vector<int> radix_;       // stages, in order
   std::vector<double> twiddle_;  // per stage, p = 0..m-1, u = 1..r-1: cos, sin
+};
+
+// Real-to-complex DFTs of length m (even, m / 2 Supported) along contiguous rows, eight rows at
+// a time (the lanes, by 8 x 8 transposes): FFTW's r2c / c2r conventions, unnormalised.
+class RowFft {
+ public:
+  RowFft() = default;
+  explicit RowFft(int m);
+
+  // Rows l = 0..7 of m reals at real + l real_stride (8 doubles past m readable) to m/2 + 1
+  // complex at out + l out_stride (room for whole blocks of four).
+  void Forward(const double* real, std::ptrdiff_t real_stride, fftw_complex* out,
+               std::ptrdiff_t out_stride, double* work) const;
+  // The inverse (imaginary parts of the first and last mode ignored), 8 doubles past m written.
+  void Backward(const fftw_complex* in, std::ptrdiff_t in_stride, double* real,
+                std::ptrdiff_t real_stride, double* work) const;
+
+  std::size_t work_doubles() const {
+    return (6 * static_cast<std::size_t>(m_ / 2) + 8) * ColumnFft::kColumns;
+  }
+
+ private:
+  ColumnFft forward_, backward_;  // length m / 2
+  int m_ = 0;
+  std::vector<double> w_;  // exp(-2 pi i k / m), k = 0..m/2: cos, sin
 };
 
 }  // namespace granq::fft

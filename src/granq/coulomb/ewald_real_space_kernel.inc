@@ -62,7 +62,6 @@ template <bool kTail>
   const double* __restrict dx = b.dx.data() + s;
   const double* __restrict dy = b.dy.data() + s;
   const double* __restrict dz = b.dz.data() + s;
-  const double* __restrict r2 = b.r2.data() + s;
   const double* __restrict qj = b.q.data() + s;
   double* __restrict px = b.px.data() + s;
   double* __restrict py = b.py.data() + s;
@@ -70,7 +69,7 @@ template <bool kTail>
   const int lanes = kTail ? count : kLanes;
 #pragma omp simd
   for (int l = 0; l < lanes; ++l) {
-    const double r = std::sqrt(r2[l]);
+    const double r = std::sqrt((dx[l] * dx[l] + dy[l] * dy[l]) + dz[l] * dz[l]);  // = packed r^2
     const double inv_r = 1.0 / r;
     const double x = alpha * r;
     const double g = ExpNeg(-(x * x));
@@ -186,14 +185,11 @@ template <bool kTail>
   double* __restrict bx = b.dx.data();
   double* __restrict by = b.dy.data();
   double* __restrict bz = b.dz.data();
-  double* __restrict br2 = b.r2.data();
   double* __restrict bq = b.q.data();
-  int64_t* __restrict bi = b.index.data();
   int count = 0;
 #if GRANQ_RS_AVX512
   const __m512d rc2 = _mm512_set1_pd(k.cutoff2), zero = _mm512_setzero_pd();
   const __m512d vxi = _mm512_set1_pd(xi), vyi = _mm512_set1_pd(yi), vzi = _mm512_set1_pd(zi);
-  const __m512i iota = _mm512_set_epi64(7, 6, 5, 4, 3, 2, 1, 0);
   for (int e = from; e < to; e += kLanes) {
     const int left = to - e;
     const __mmask8 valid = left >= kLanes ? 0xFF : static_cast<__mmask8>((1u << left) - 1);
@@ -204,18 +200,20 @@ template <bool kTail>
                                      _mm512_mul_pd(dz, dz));
     const __mmask8 in = _mm512_mask_cmp_pd_mask(_mm512_mask_cmp_pd_mask(valid, r2, rc2, _CMP_LT_OQ),
                                                 r2, zero, _CMP_GT_OQ);
+    // r^2 is recomputed by the pair function (cheaper than packing it), and the reactions find
+    // their entries by the chunk masks (ListCell), so neither is stored.
     _mm512_storeu_pd(bx + count, _mm512_maskz_compress_pd(in, dx));
     _mm512_storeu_pd(by + count, _mm512_maskz_compress_pd(in, dy));
     _mm512_storeu_pd(bz + count, _mm512_maskz_compress_pd(in, dz));
-    _mm512_storeu_pd(br2 + count, _mm512_maskz_compress_pd(in, r2));
     _mm512_storeu_pd(bq + count,
                      _mm512_maskz_compress_pd(in, _mm512_maskz_loadu_pd(valid, lq + e)));
-    _mm512_storeu_si512(
-        bi + count, _mm512_maskz_compress_epi64(in, _mm512_add_epi64(_mm512_set1_epi64(e), iota)));
     b.chunk_mask[(e - from) / kLanes] = in;
     count += __builtin_popcount(in);
   }
 #else
+  // The scalar reactions in ListCell find their entries by index.
+  double* __restrict br2 = b.r2.data();
+  int64_t* __restrict bi = b.index.data();
   const double cutoff2 = k.cutoff2;
   for (int e = from; e < to; ++e) {
     const double dx = xi - lx[e], dy = yi - ly[e], dz = zi - lz[e];

@@ -185,9 +185,9 @@ std::vector<int> FriendlySizes(int lo, int hi) {
 //    minimum image below 3 cells per side.
 //  - Spreading and interpolation (BM_SpreadInterpolate) per particle by order, ~1.3x more once
 //    the three fields outgrow the L2 cache, plus ~0.9 ns per mesh point (zeroing, ghost rows).
-//  - One forward and three inverse FFTs with the k-space passes (BM_MeshFfts; rows by FFTW,
-//    columns by ColumnFft): ~12 ns per point at M = 32, +1.5 ns per doubling of M (+-25 %
-//    between sizes).
+//  - One forward and three inverse FFTs with the k-space passes (BM_MeshFfts; RowFft and
+//    ColumnFft): ~10 ns per point up to M = 64, +3 ns per doubling of M beyond (the fields
+//    outgrow the caches; +-20 % between sizes).
 struct Cost {
   double real, mesh;
   double total() const { return real + mesh; }
@@ -218,7 +218,7 @@ Cost ModelCost(Eigen::Index n, double length, double cutoff, int mesh, int order
   const double field_bytes = 24.0 * points;  // three fields
   const double cache = 1.0 + 0.3 * std::clamp(std::log2(field_bytes / 1048576.0) / 3.0, 0.0, 1.0);
   const double stencil = particles * kStencilNs[order] * cache + 0.9 * points;
-  const double per_point = std::max(6.0, 12.0 + 1.5 * std::log2(mesh / 32.0));
+  const double per_point = 10.0 + 3.0 * std::max(0.0, std::log2(mesh / 64.0));
   return {.real = real, .mesh = stencil + per_point * points};
 }
 
@@ -708,7 +708,7 @@ void PppmCoulomb::Configure(const PppmParameters& parameters) {
   // whichever thread runs it, so the result does not depend on the thread count.
   const int plane_real = real_stride_, plane_complex = complex_stride_;
   const int columns = m_ * complex_row_;
-  own_fft_ = m_ % 2 == 0 && fft::ColumnFft::Supported(m_);
+  own_fft_ = m_ % 2 == 0 && m_ >= kBatch && fft::ColumnFft::Supported(m_);
   auto same_alignment = [](auto* base, int count, int step) {
     const int a = fftw_alignment_of(reinterpret_cast<double*>(base));
     for (int i = 1; i < count; ++i) {
@@ -730,14 +730,12 @@ void PppmCoulomb::Configure(const PppmParameters& parameters) {
     for (int b = 0; b < column_batches_; ++b) {
       column_first_[b] = (b / row_batches) * complex_row_ + (b % row_batches) * kBatch;
     }
-    plane_forward_ = fftw::Plan::RealToComplexRows(m_, m_, row_stride_, complex_row_,
-                                                   field_[0].data(), rho_k_.data(), plane_flags);
-    plane_backward_ = fftw::Plan::ComplexToRealRows(
-        m_, m_, row_stride_, complex_row_, scratch_k_.data(), field_[0].data(), plane_flags);
+    row_fft_ = fft::RowFft(m_);
     fft_forward_ = fft::ColumnFft(m_, FFTW_FORWARD);
     fft_backward_ = fft::ColumnFft(m_, FFTW_BACKWARD);
     fft_work_.clear();
-    for (int t = 0; t < threads_; ++t) fft_work_.emplace_back(fft_forward_.work_doubles());
+    const size_t work = std::max(row_fft_.work_doubles(), fft_forward_.work_doubles());
+    for (int t = 0; t < threads_; ++t) fft_work_.emplace_back(work);
   } else {
     // Columns go in batches of kColumnBlock consecutive (y, z) indices (the last batch holds
     // the rest): batches then start 512 bytes apart, at the plane's SIMD alignment, which
@@ -795,6 +793,21 @@ void PppmCoulomb::Configure(const PppmParameters& parameters) {
   slot_of_.assign(n, 0);
   for (auto& f : mesh_force_) f.assign(n, 0.0);
   line_of_.assign(n, 0);
+  // Lines (x, y) in the order chunk, y tile of kTile rows, x, y: a chunk's lines stay
+  // consecutive (rank of (x, 0) is x M for the first x of a chunk), and consecutive particles
+  // touch ~(chunk + p) x (kTile + p) rows of the mesh, which stay in the L2 cache.
+  constexpr int kTile = 8;
+  line_rank_.resize(static_cast<size_t>(m_) * m_);
+  {
+    int rank = 0;
+    for (size_t c = 0; c + 1 < spread_chunk_.size(); ++c) {
+      for (int y0 = 0; y0 < m_; y0 += kTile) {
+        for (int x = spread_chunk_[c]; x < spread_chunk_[c + 1]; ++x) {
+          for (int y = y0; y < std::min(m_, y0 + kTile); ++y) line_rank_[x * m_ + y] = rank++;
+        }
+      }
+    }
+  }
   sorted_charge_.assign(n, 0.0);
 }
 
@@ -890,15 +903,15 @@ void PppmCoulomb::AssignCharges(const Eigen::ArrayX3d& position) {
     f %= m;
     return f < 0 ? f + m : f;
   };
-  // Stable counting sort by the first (x, y) mesh line of each stencil: the particles of one
-  // x-plane bucket are contiguous and, within it, ordered by row, so consecutive particles write
-  // and read neighbouring mesh rows. Stencils, offsets and charges are then stored in this order
+  // Stable counting sort by the first (x, y) mesh line of each stencil, lines in line_rank_
+  // order: the particles of a spreading chunk are contiguous, and consecutive particles write and
+  // read neighbouring mesh rows. Stencils, offsets and charges are then stored in this order
   // (slot s), so that spreading and interpolation stream through them.
   std::fill(bucket_start_.begin(), bucket_start_.end(), 0);
   for (int i = 0; i < n; ++i) {
     const int fx = wrap(pppm_detail::FirstPoint(p, position(i, 0) * scale));
     const int fy = wrap(pppm_detail::FirstPoint(p, position(i, 1) * scale));
-    line_of_[i] = fx * m + fy;
+    line_of_[i] = line_rank_[fx * m + fy];
     ++bucket_start_[line_of_[i] + 1];
   }
   const int lines = m * m;
@@ -947,7 +960,7 @@ void PppmCoulomb::AssignCharges(const Eigen::ArrayX3d& position) {
 #pragma omp for schedule(dynamic, 1)
       for (int c = parity; c < chunks; c += 2) {
         SpreadCharges(args, bucket_start_[spread_chunk_[c] * m],
-                      bucket_start_[spread_chunk_[c + 1] * m]);
+                      bucket_start_[spread_chunk_[c + 1] * m]);  // rank of (x, 0) = x M
       }
     }
     // The ghost points of every row back onto the points they repeat.
@@ -963,6 +976,7 @@ void PppmCoulomb::AssignCharges(const Eigen::ArrayX3d& position) {
 }
 
 double PppmCoulomb::ForwardTransform() {
+  constexpr int kBatch = fft::ColumnFft::kColumns;
   const int m = m_, plane_real = real_stride_, plane_complex = complex_stride_;
   const int batches = column_batches_;
   const size_t plane_modes = static_cast<size_t>(m_) * complex_row_;
@@ -977,11 +991,18 @@ double PppmCoulomb::ForwardTransform() {
 #pragma omp for schedule(static)
     for (int ix = 0; ix < m; ++ix) {
       fftw_complex* plane = out + static_cast<size_t>(ix) * plane_complex;
-      plane_forward_.ExecuteR2c(in + static_cast<size_t>(ix) * plane_real, plane);
+      double* rows = in + static_cast<size_t>(ix) * plane_real;
       if (own_fft_) {
-        for (int z = 0; z < mz_; z += fft::ColumnFft::kColumns) {
-          fft_forward_.Execute(plane + z, complex_row_, work);
+        // Groups of eight rows (the last one overlapping the previous when 8 does not divide
+        // M: those rows are computed twice, identically).
+        for (int y = 0; y < m; y += kBatch) {
+          const int y0 = std::min(y, m - kBatch);
+          row_fft_.Forward(rows + static_cast<size_t>(y0) * row_stride_, row_stride_,
+                           plane + static_cast<size_t>(y0) * complex_row_, complex_row_, work);
         }
+        for (int z = 0; z < mz_; z += kBatch) fft_forward_.Execute(plane + z, complex_row_, work);
+      } else {
+        plane_forward_.ExecuteR2c(rows, plane);
       }
     }
     // Each batch of columns: the x transforms, then, while it is in cache, the influence
@@ -1019,6 +1040,7 @@ double PppmCoulomb::ForwardTransform() {
 // E_a = c2r[(-i k_a) G Q^ / V]: one of three backward transforms (ik differentiation). Each
 // batch of columns gets its derivative and x transforms in one go, then the planes.
 void PppmCoulomb::FieldComponent(int d) {
+  constexpr int kBatch = fft::ColumnFft::kColumns;
   const int m = m_, plane_real = real_stride_, plane_complex = complex_stride_;
   const int batches = column_batches_;
   const int columns = m_ * complex_row_;
@@ -1065,11 +1087,17 @@ void PppmCoulomb::FieldComponent(int d) {
       double* plane = field + static_cast<size_t>(ix) * plane_real;
       fftw_complex* spectrum = scratch + static_cast<size_t>(ix) * plane_complex;
       if (own_fft_) {
-        for (int z = 0; z < mz_; z += fft::ColumnFft::kColumns) {
+        for (int z = 0; z < mz_; z += kBatch) {
           fft_backward_.Execute(spectrum + z, complex_row_, work);
         }
+        for (int y = 0; y < m; y += kBatch) {
+          const int y0 = std::min(y, m - kBatch);
+          row_fft_.Backward(spectrum + static_cast<size_t>(y0) * complex_row_, complex_row_,
+                            plane + static_cast<size_t>(y0) * row_stride_, row_stride_, work);
+        }
+      } else {
+        plane_backward_.ExecuteC2r(spectrum, plane);
       }
-      plane_backward_.ExecuteC2r(spectrum, plane);
       // Ghost points: the periodic images the interpolation stencils read past the row end.
       for (int iy = 0; iy < m; ++iy) {
         double* row = plane + static_cast<size_t>(iy) * row_stride_;

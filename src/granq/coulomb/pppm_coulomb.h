@@ -170,6 +170,7 @@ class PppmCoulomb final : public CoulombSolver {
   fftw::Plan column_forward_rest_, column_backward_rest_;  // for a shorter last batch
   static constexpr int kColumnBlock = 32;
   bool own_fft_ = false;  // y and x passes by ColumnFft (even M, factors 2, 3, 5, 7)
+  fft::RowFft row_fft_;   // the z pass of own_fft_
   fft::ColumnFft fft_forward_, fft_backward_;
   std::vector<fftw::RealBuffer> fft_work_;  // per thread
   int column_block_ = 0;                    // columns (consecutive (y, z) indices) per batch
@@ -186,7 +187,8 @@ class PppmCoulomb final : public CoulombSolver {
   std::vector<int> first_;      // N x 3
   std::vector<double> offset_;  // N x 3
   std::vector<double> sorted_charge_;
-  std::vector<int> line_of_;                       // per particle: first x * M + first y (sort key)
+  std::vector<int> line_of_;    // per particle: rank of its first line (x, y) (sort key)
+  std::vector<int> line_rank_;  // M^2: order of the lines (x, y) in the sort
   std::vector<int> bucket_start_, bucket_cursor_;  // M^2 + 1 line offsets, write cursors
   std::vector<int> bucket_order_;                  // slot -> particle index
   std::vector<int> slot_of_;                       // particle index -> slot
