@@ -9,6 +9,8 @@
 #include <cstdint>
 #include <numbers>
 
+#include "granq/coulomb/parallel_loop.h"
+
 namespace granq {
 namespace {
 
@@ -254,8 +256,7 @@ void EwaldRealSpace::Sort(const Eigen::ArrayX3d& position, const Eigen::ArrayXd&
 }
 
 double EwaldRealSpace::AddForces(const Eigen::ArrayX3d& position, const Eigen::ArrayXd& charge,
-                                 Eigen::ArrayX3d& force, int threads) {
-  const int team = threads > 0 ? std::min(threads, threads_) : threads_;
+                                 Eigen::ArrayX3d& force, bool tasks) {
   const int n = static_cast<int>(position.rows());
   Sort(position, charge);
   static const WorkFn work = SelectWork();
@@ -286,22 +287,24 @@ double EwaldRealSpace::AddForces(const Eigen::ArrayX3d& position, const Eigen::A
   double* own[3] = {fx_.data(), fy_.data(), fz_.data()};
   double* next[3] = {gx_.data(), gy_.data(), gz_.data()};
   const int* slot_of = slot_of_.data();
-#pragma omp parallel num_threads(team)
-  {
-    PairBuffer& buffer = buffers_[omp_get_thread_num()];
-#pragma omp for schedule(static)
-    for (int a = 0; a < n; ++a) {
-      for (int d = 0; d < 3; ++d) own[d][a] = next[d][a] = 0.0;
-    }
-#pragma omp for schedule(dynamic, 1)
-    for (int item = 0; item < items; ++item) work(k, item, buffer);
-    // Back to particle order, each thread its own particles (slot_of: no shared cache lines).
-    for (int d = 0; d < 3; ++d) {
-      double* out = &force(0, d);
-#pragma omp for schedule(static)
-      for (int i = 0; i < n; ++i) out[i] += own[d][slot_of[i]] + next[d][slot_of[i]];
-    }
-  }
+  constexpr int kFewParticles = 16384;  // per task of the zeroing and the merge
+  ParallelFor(
+      tasks, threads_, n, Schedule::kStatic,
+      [&](int a) {
+        for (int d = 0; d < 3; ++d) own[d][a] = next[d][a] = 0.0;
+      },
+      kFewParticles);
+  ParallelFor(tasks, threads_, items, Schedule::kDynamic,
+              [&](int item) { work(k, item, buffers_[omp_get_thread_num()]); });
+  // Back to particle order, each thread its own particles (slot_of: no shared cache lines).
+  double* out[3] = {&force(0, 0), &force(0, 1), &force(0, 2)};
+  ParallelFor(
+      tasks, threads_, n, Schedule::kStatic,
+      [&](int i) {
+        const int a = slot_of[i];
+        for (int d = 0; d < 3; ++d) out[d][i] += own[d][a] + next[d][a];
+      },
+      kFewParticles);
   double energy = 0.0;
   for (int a = 0; a < n; ++a) energy += energy_[a];
   // All pairs: every pair was counted from both ends; cells: once.

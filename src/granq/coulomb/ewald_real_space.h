@@ -58,10 +58,11 @@ class EwaldRealSpace {
   EwaldRealSpace(const PeriodicBox& box, Eigen::Index particles, double alpha, double cutoff,
                  int threads);
 
-  // Adds the real-space forces to `force` (N x 3) and returns the real-space energy, with up to
-  // `threads` threads (0: those given to the constructor); the result does not depend on it.
+  // Adds the real-space forces to `force` (N x 3) and returns the real-space energy. With
+  // `tasks`, the loops run as OpenMP tasks of the enclosing parallel region (see
+  // parallel_loop.h), else on the constructor's number of threads; the result is the same.
   double AddForces(const Eigen::ArrayX3d& position, const Eigen::ArrayXd& charge,
-                   Eigen::ArrayX3d& force, int threads = 0);
+                   Eigen::ArrayX3d& force, bool tasks = false);
 
   double alpha() const { return alpha_; }
   double cutoff() const { return cutoff_; }

@@ -69,24 +69,6 @@ Plan Plan::ComplexToReal2d(int n0, int n1, int row_stride, int complex_row_strid
   return Plan(p);
 }
 
-Plan Plan::RealToComplexRows(int n, int rows, int row_stride, int complex_row_stride, double* in,
-                             fftw_complex* out, unsigned flags) {
-  std::lock_guard<std::mutex> lock(PlannerMutex());
-  fftw_plan p = fftw_plan_many_dft_r2c(1, &n, rows, in, nullptr, 1, row_stride, out, nullptr, 1,
-                                       complex_row_stride, flags);
-  if (p == nullptr) throw Error("FFTW could not plan 1D r2c transforms");
-  return Plan(p);
-}
-
-Plan Plan::ComplexToRealRows(int n, int rows, int row_stride, int complex_row_stride,
-                             fftw_complex* in, double* out, unsigned flags) {
-  std::lock_guard<std::mutex> lock(PlannerMutex());
-  fftw_plan p = fftw_plan_many_dft_c2r(1, &n, rows, in, nullptr, 1, complex_row_stride, out,
-                                       nullptr, 1, row_stride, flags);
-  if (p == nullptr) throw Error("FFTW could not plan 1D c2r transforms");
-  return Plan(p);
-}
-
 Plan Plan::ManyComplex1d(int n, int howmany, int stride, int distance, fftw_complex* data, int sign,
                          unsigned flags) {
   std::lock_guard<std::mutex> lock(PlannerMutex());

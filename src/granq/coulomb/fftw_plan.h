@@ -78,12 +78,6 @@ class Plan {
                               fftw_complex* out, unsigned flags = FFTW_ESTIMATE);
   static Plan ComplexToReal2d(int n0, int n1, int row_stride, int complex_row_stride,
                               fftw_complex* in, double* out, unsigned flags = FFTW_ESTIMATE);
-  // `rows` 1D transforms of length n: real rows `row_stride` apart <-> complex rows of n / 2 + 1
-  // `complex_row_stride` apart, out of place.
-  static Plan RealToComplexRows(int n, int rows, int row_stride, int complex_row_stride, double* in,
-                                fftw_complex* out, unsigned flags = FFTW_ESTIMATE);
-  static Plan ComplexToRealRows(int n, int rows, int row_stride, int complex_row_stride,
-                                fftw_complex* in, double* out, unsigned flags = FFTW_ESTIMATE);
   // `howmany` in-place complex DFTs of length n, element stride `stride`, the transforms
   // `distance` apart; sign FFTW_FORWARD (-1) or FFTW_BACKWARD (+1), unnormalised.
   static Plan ManyComplex1d(int n, int howmany, int stride, int distance, fftw_complex* data,

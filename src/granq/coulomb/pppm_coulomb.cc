@@ -10,6 +10,7 @@
 
 #include "granq/coulomb/column_fft.h"
 #include "granq/coulomb/ewald_coulomb.h"
+#include "granq/coulomb/parallel_loop.h"
 #include "granq/error.h"
 
 namespace granq {
@@ -602,9 +603,8 @@ PppmParameters TunePppm(double sum_q2, Eigen::Index n, double length, double abs
         // prefers it.
         const auto first = std::lower_bound(sizes.begin(), sizes.end(), std::ceil(needed));
         for (auto it = first; it != sizes.end() && *it <= 1.3 * *first; ++it) {
-          // Work on one thread plus the time of real space and mesh side by side on two (see
-          // concurrent_): the choice must not depend on the thread count, and this one is good
-          // for both.
+          // Work on one thread plus the time of real space and mesh side by side on two: the
+          // choice must not depend on the thread count, and this one is good for both.
           const Cost parts = ModelCost(n, length, cutoff, *it, order);
           const double cost = parts.total() + std::max(parts.real, parts.mesh);
           if (cost < best_cost) {
@@ -669,13 +669,6 @@ void PppmCoulomb::Configure(const PppmParameters& parameters) {
       RealSpaceTailEnergy(total_charge_, box_.Volume(), parameters.alpha, parameters.cutoff);
   real_space_ =
       std::make_unique<EwaldRealSpace>(box_, n, parameters.alpha, parameters.cutoff, threads_);
-  // Two threads: real space and mesh side by side, one thread each, when neither part is more
-  // than ~58 % of the modelled work (both single-threaded, no barriers; otherwise both parts
-  // split their loops between the threads, ~1.7x faster than one). Speed only: results are the
-  // same either way.
-  const Cost cost = ModelCost(n, box_.length, parameters.cutoff, parameters.mesh, p);
-  concurrent_ = threads_ == 2 && std::max(cost.real, cost.mesh) < 0.58 * cost.total();
-  team_ = threads_;
   // x-planes are padded so that their stride is an odd multiple of 64 bytes: with a stride that
   // is a multiple of 4 KiB (M = 128, 256 for the spectrum) the x-columns of the FFT and the p
   // planes of a stencil all fall into one cache set, which made M = 256 ten times slower.
@@ -871,17 +864,21 @@ double PppmCoulomb::ComputeForces(const Eigen::ArrayX3d& position, Eigen::ArrayX
   if (n != charge_.size()) throw Error("PPPM solver built for another particle count");
   force.setZero(n, 3);
   double real_energy = 0.0, mesh_energy = 0.0;
-  if (concurrent_) {
-    // Real space on one thread, the mesh on the other (see the header); each part computes
-    // exactly what it computes with any other team, so the result is the same.
-    team_ = 1;
-#pragma omp parallel num_threads(2)
+  if (threads_ > 1) {
+    // Real space and mesh as tasks of one parallel region (parallel_loop.h): one thread walks
+    // the mesh phases while the real-space task and the loops of both run on whichever thread
+    // is free. Every loop iteration computes the same thing on any thread, so the result is the
+    // same as on one.
+#pragma omp parallel num_threads(threads_) shared(real_energy, mesh_energy)
+#pragma omp single
     {
-      const int thread = omp_get_thread_num(), team = omp_get_num_threads();
-      if (thread == 0) real_energy = real_space_->AddForces(position, charge_, force, 1);
-      if (thread == 1 || team == 1) mesh_energy = MeshForces(position);
+      tasks_ = true;
+#pragma omp task shared(real_energy)
+      real_energy = real_space_->AddForces(position, charge_, force, true);
+      mesh_energy = MeshForces(position);
+#pragma omp taskwait
+      tasks_ = false;
     }
-    team_ = threads_;
   } else {
     real_energy = real_space_->AddForces(position, charge_, force);
     mesh_energy = MeshForces(position);
@@ -938,41 +935,48 @@ void PppmCoulomb::AssignCharges(const Eigen::ArrayX3d& position) {
                         .offset = offset,
                         .charge = sorted_charge_.data(),
                         .rho = rho};
-#pragma omp parallel num_threads(team_)
-  {
-#pragma omp for schedule(static)
-    for (int s = 0; s < n; ++s) {
-      const int i = order[s];
-      for (int d = 0; d < 3; ++d) {
-        const double t = position(i, d) * scale - half_order;  // as in FirstPoint
-        const double floor_t = std::floor(t);
-        first[3 * s + d] = wrap(static_cast<int>(floor_t) + 1);
-        offset[3 * s + d] = t - floor_t;
-      }
-      sorted_charge_[s] = charge_[i];
-    }
-#pragma omp for schedule(static)
-    for (int ix = 0; ix < m; ++ix) {
-      std::fill(rho + ix * plane_stride, rho + (ix + 1) * plane_stride, 0.0);
-    }
-    // Even chunks, then odd ones (see spread_chunk_); each chunk's particles in slot order.
-    for (int parity = 0; parity < 2; ++parity) {
-#pragma omp for schedule(dynamic, 1)
-      for (int c = parity; c < chunks; c += 2) {
-        SpreadCharges(args, bucket_start_[spread_chunk_[c] * m],
-                      bucket_start_[spread_chunk_[c + 1] * m]);  // rank of (x, 0) = x M
-      }
-    }
-    // The ghost points of every row back onto the points they repeat.
-#pragma omp for schedule(static)
-    for (int ix = 0; ix < m; ++ix) {
-      double* plane = rho + ix * plane_stride;
-      for (int iy = 0; iy < m; ++iy) {
-        double* row = plane + static_cast<size_t>(iy) * row_stride_;
-        for (int g = 0; g < kGhosts; ++g) row[g % m] += row[m + g];
-      }
-    }
+  constexpr int kBlock = 512;
+  // Offsets and the zeroed mesh in one loop (independent work: fewer tasks).
+  const int blocks = (n + kBlock - 1) / kBlock;
+  ParallelFor(
+      tasks_, threads_, blocks + m, Schedule::kStatic,
+      [&](int item) {
+        if (item >= blocks) {
+          const int ix = item - blocks;
+          std::fill(rho + ix * plane_stride, rho + (ix + 1) * plane_stride, 0.0);
+          return;
+        }
+        for (int s = item * kBlock; s < std::min(n, (item + 1) * kBlock); ++s) {
+          const int i = order[s];
+          for (int d = 0; d < 3; ++d) {
+            const double t = position(i, d) * scale - half_order;  // as in FirstPoint
+            const double floor_t = std::floor(t);
+            first[3 * s + d] = wrap(static_cast<int>(floor_t) + 1);
+            offset[3 * s + d] = t - floor_t;
+          }
+          sorted_charge_[s] = charge_[i];
+        }
+      },
+      8);
+  // Even chunks, then odd ones (see spread_chunk_); each chunk's particles in slot order.
+  for (int parity = 0; parity < 2; ++parity) {
+    ParallelFor(tasks_, threads_, (chunks - parity + 1) / 2, Schedule::kDynamic, [&](int j) {
+      const int c = parity + 2 * j;
+      SpreadCharges(args, bucket_start_[spread_chunk_[c] * m],
+                    bucket_start_[spread_chunk_[c + 1] * m]);  // rank of (x, 0) = x M
+    });
   }
+  // The ghost points of every row back onto the points they repeat.
+  ParallelFor(
+      tasks_, threads_, m, Schedule::kStatic,
+      [&](int ix) {
+        double* plane = rho + ix * plane_stride;
+        for (int iy = 0; iy < m; ++iy) {
+          double* row = plane + static_cast<size_t>(iy) * row_stride_;
+          for (int g = 0; g < kGhosts; ++g) row[g % m] += row[m + g];
+        }
+      },
+      32);
 }
 
 double PppmCoulomb::ForwardTransform() {
@@ -985,53 +989,50 @@ double PppmCoulomb::ForwardTransform() {
   fftw_complex* out = rho_k_.data();
   const double* g = influence_.data();
   const double* weight = column_weight_.data();
-#pragma omp parallel num_threads(team_)
-  {
-    double* work = own_fft_ ? fft_work_[omp_get_thread_num()].data() : nullptr;
-#pragma omp for schedule(static)
+  auto work_buffer = [&] { return own_fft_ ? fft_work_[omp_get_thread_num()].data() : nullptr; };
+  ParallelFor(tasks_, threads_, m, Schedule::kStatic, [&](int ix) {
+    double* work = work_buffer();
+    fftw_complex* plane = out + static_cast<size_t>(ix) * plane_complex;
+    double* rows = in + static_cast<size_t>(ix) * plane_real;
+    if (own_fft_) {
+      // Groups of eight rows (the last one overlapping the previous when 8 does not divide
+      // M: those rows are computed twice, identically).
+      for (int y = 0; y < m; y += kBatch) {
+        const int y0 = std::min(y, m - kBatch);
+        row_fft_.Forward(rows + static_cast<size_t>(y0) * row_stride_, row_stride_,
+                         plane + static_cast<size_t>(y0) * complex_row_, complex_row_, work);
+      }
+      for (int z = 0; z < mz_; z += kBatch) fft_forward_.Execute(plane + z, complex_row_, work);
+    } else {
+      plane_forward_.ExecuteR2c(rows, plane);
+    }
+  });
+  // Each batch of columns: the x transforms, then, while it is in cache, the influence function,
+  // E_mesh = (1 / 2V) sum_k G |Q^|^2 over the full spectrum, and Q^ *= G / V (once for the three
+  // field components).
+  ParallelFor(tasks_, threads_, batches, Schedule::kStatic, [&](int b) {
+    double* work = work_buffer();
+    const int first = column_first_[b], count = std::min(column_block_, columns - first);
+    fftw_complex* column = out + first;
+    if (own_fft_) {
+      batch_energy_[b] = fft_forward_.ExecuteInfluence(column, plane_complex, g + first,
+                                                       plane_modes, weight + first, work);
+      return;
+    }
+    (count == column_block_ ? column_forward_ : column_forward_rest_).ExecuteDft(column, column);
+    double e = 0.0;
     for (int ix = 0; ix < m; ++ix) {
-      fftw_complex* plane = out + static_cast<size_t>(ix) * plane_complex;
-      double* rows = in + static_cast<size_t>(ix) * plane_real;
-      if (own_fft_) {
-        // Groups of eight rows (the last one overlapping the previous when 8 does not divide
-        // M: those rows are computed twice, identically).
-        for (int y = 0; y < m; y += kBatch) {
-          const int y0 = std::min(y, m - kBatch);
-          row_fft_.Forward(rows + static_cast<size_t>(y0) * row_stride_, row_stride_,
-                           plane + static_cast<size_t>(y0) * complex_row_, complex_row_, work);
-        }
-        for (int z = 0; z < mz_; z += kBatch) fft_forward_.Execute(plane + z, complex_row_, work);
-      } else {
-        plane_forward_.ExecuteR2c(rows, plane);
+      fftw_complex* c = out + static_cast<size_t>(ix) * plane_complex + first;
+      const double* gk = g + ix * plane_modes + first;
+      const double* w = weight + first;
+      for (int j = 0; j < count; ++j) {
+        e += w[j] * gk[j] * (c[j][0] * c[j][0] + c[j][1] * c[j][1]);
+        c[j][0] *= gk[j];
+        c[j][1] *= gk[j];
       }
     }
-    // Each batch of columns: the x transforms, then, while it is in cache, the influence
-    // function, E_mesh = (1 / 2V) sum_k G |Q^|^2 over the full spectrum, and Q^ *= G / V (once
-    // for the three field components).
-#pragma omp for schedule(static)
-    for (int b = 0; b < batches; ++b) {
-      const int first = column_first_[b], count = std::min(column_block_, columns - first);
-      fftw_complex* column = out + first;
-      if (own_fft_) {
-        batch_energy_[b] = fft_forward_.ExecuteInfluence(column, plane_complex, g + first,
-                                                         plane_modes, weight + first, work);
-        continue;
-      }
-      (count == column_block_ ? column_forward_ : column_forward_rest_).ExecuteDft(column, column);
-      double e = 0.0;
-      for (int ix = 0; ix < m; ++ix) {
-        fftw_complex* c = out + static_cast<size_t>(ix) * plane_complex + first;
-        const double* gk = g + ix * plane_modes + first;
-        const double* w = weight + first;
-        for (int j = 0; j < count; ++j) {
-          e += w[j] * gk[j] * (c[j][0] * c[j][0] + c[j][1] * c[j][1]);
-          c[j][0] *= gk[j];
-          c[j][1] *= gk[j];
-        }
-      }
-      batch_energy_[b] = e;
-    }
-  }
+    batch_energy_[b] = e;
+  });
   double energy = 0.0;
   for (int b = 0; b < batches; ++b) energy += batch_energy_[b];
   return 0.5 * energy;
@@ -1049,62 +1050,58 @@ void PppmCoulomb::FieldComponent(int d) {
   double* field = field_[d].data();
   const double* kd = k_derivative_.data();
   const double* kcol = d == 1 ? column_ky_.data() : column_kz_.data();
-#pragma omp parallel num_threads(team_)
-  {
-    double* work = own_fft_ ? fft_work_[omp_get_thread_num()].data() : nullptr;
-#pragma omp for schedule(static)
-    for (int b = 0; b < batches; ++b) {
-      const int first = column_first_[b], count = std::min(column_block_, columns - first);
-      if (own_fft_) {
-        fft_backward_.ExecuteDerivative(rho_k + first, scratch + first, plane_complex,
-                                        d == 0 ? kd : nullptr, kcol + first, work);
-        continue;
-      }
-      for (int ix = 0; ix < m; ++ix) {
-        const size_t offset = static_cast<size_t>(ix) * plane_complex + first;
-        const fftw_complex* c = rho_k + offset;
-        fftw_complex* o = scratch + offset;
-        if (d == 0) {
-          const double k = kd[ix];
-          for (int j = 0; j < count; ++j) {
-            o[j][0] = k * c[j][1];  // (-i k)(re + i im) = k im - i k re
-            o[j][1] = -k * c[j][0];
-          }
-        } else {
-          const double* k = kcol + first;
-          for (int j = 0; j < count; ++j) {
-            o[j][0] = k[j] * c[j][1];
-            o[j][1] = -k[j] * c[j][0];
-          }
-        }
-      }
-      fftw_complex* column = scratch + first;
-      (count == column_block_ ? column_backward_ : column_backward_rest_)
-          .ExecuteDft(column, column);
+  auto work_buffer = [&] { return own_fft_ ? fft_work_[omp_get_thread_num()].data() : nullptr; };
+  ParallelFor(tasks_, threads_, batches, Schedule::kStatic, [&](int b) {
+    double* work = work_buffer();
+    const int first = column_first_[b], count = std::min(column_block_, columns - first);
+    if (own_fft_) {
+      fft_backward_.ExecuteDerivative(rho_k + first, scratch + first, plane_complex,
+                                      d == 0 ? kd : nullptr, kcol + first, work);
+      return;
     }
-#pragma omp for schedule(static)
     for (int ix = 0; ix < m; ++ix) {
-      double* plane = field + static_cast<size_t>(ix) * plane_real;
-      fftw_complex* spectrum = scratch + static_cast<size_t>(ix) * plane_complex;
-      if (own_fft_) {
-        for (int z = 0; z < mz_; z += kBatch) {
-          fft_backward_.Execute(spectrum + z, complex_row_, work);
-        }
-        for (int y = 0; y < m; y += kBatch) {
-          const int y0 = std::min(y, m - kBatch);
-          row_fft_.Backward(spectrum + static_cast<size_t>(y0) * complex_row_, complex_row_,
-                            plane + static_cast<size_t>(y0) * row_stride_, row_stride_, work);
+      const size_t offset = static_cast<size_t>(ix) * plane_complex + first;
+      const fftw_complex* c = rho_k + offset;
+      fftw_complex* o = scratch + offset;
+      if (d == 0) {
+        const double k = kd[ix];
+        for (int j = 0; j < count; ++j) {
+          o[j][0] = k * c[j][1];  // (-i k)(re + i im) = k im - i k re
+          o[j][1] = -k * c[j][0];
         }
       } else {
-        plane_backward_.ExecuteC2r(spectrum, plane);
-      }
-      // Ghost points: the periodic images the interpolation stencils read past the row end.
-      for (int iy = 0; iy < m; ++iy) {
-        double* row = plane + static_cast<size_t>(iy) * row_stride_;
-        for (int g = 0; g < kGhosts; ++g) row[m + g] = row[g % m];
+        const double* k = kcol + first;
+        for (int j = 0; j < count; ++j) {
+          o[j][0] = k[j] * c[j][1];
+          o[j][1] = -k[j] * c[j][0];
+        }
       }
     }
-  }
+    fftw_complex* column = scratch + first;
+    (count == column_block_ ? column_backward_ : column_backward_rest_).ExecuteDft(column, column);
+  });
+  ParallelFor(tasks_, threads_, m, Schedule::kStatic, [&](int ix) {
+    double* work = work_buffer();
+    double* plane = field + static_cast<size_t>(ix) * plane_real;
+    fftw_complex* spectrum = scratch + static_cast<size_t>(ix) * plane_complex;
+    if (own_fft_) {
+      for (int z = 0; z < mz_; z += kBatch) {
+        fft_backward_.Execute(spectrum + z, complex_row_, work);
+      }
+      for (int y = 0; y < m; y += kBatch) {
+        const int y0 = std::min(y, m - kBatch);
+        row_fft_.Backward(spectrum + static_cast<size_t>(y0) * complex_row_, complex_row_,
+                          plane + static_cast<size_t>(y0) * row_stride_, row_stride_, work);
+      }
+    } else {
+      plane_backward_.ExecuteC2r(spectrum, plane);
+    }
+    // Ghost points: the periodic images the interpolation stencils read past the row end.
+    for (int iy = 0; iy < m; ++iy) {
+      double* row = plane + static_cast<size_t>(iy) * row_stride_;
+      for (int g = 0; g < kGhosts; ++g) row[m + g] = row[g % m];
+    }
+  });
 }
 
 void PppmCoulomb::InterpolateForces() {
@@ -1127,10 +1124,8 @@ void PppmCoulomb::InterpolateForces() {
   // added by particle index (so that no two threads write to one cache line): any split is fine.
   constexpr int kBlock = 256;
   const int blocks = (n + kBlock - 1) / kBlock;
-#pragma omp parallel for schedule(static) num_threads(team_)
-  for (int b = 0; b < blocks; ++b) {
-    InterpolateFields(args, b * kBlock, std::min(n, (b + 1) * kBlock));
-  }
+  ParallelFor(tasks_, threads_, blocks, Schedule::kStatic,
+              [&](int b) { InterpolateFields(args, b * kBlock, std::min(n, (b + 1) * kBlock)); });
 }
 
 double PppmCoulomb::MeshForces(const Eigen::ArrayX3d& position) {
@@ -1144,13 +1139,14 @@ double PppmCoulomb::MeshForces(const Eigen::ArrayX3d& position) {
 void PppmCoulomb::AddMeshForces(Eigen::ArrayX3d& force) const {
   const int n = static_cast<int>(force.rows());
   const int* slot_of = slot_of_.data();
-#pragma omp parallel num_threads(threads_)
-  for (int d = 0; d < 3; ++d) {
-    const double* f = mesh_force_[d].data();
-    double* out = &force(0, d);
-#pragma omp for schedule(static)
-    for (int i = 0; i < n; ++i) out[i] += f[slot_of[i]];
-  }
+  double* out[3] = {&force(0, 0), &force(0, 1), &force(0, 2)};
+  const double* f[3] = {mesh_force_[0].data(), mesh_force_[1].data(), mesh_force_[2].data()};
+  constexpr int kBlock = 4096;
+  ParallelFor(false, threads_, (n + kBlock - 1) / kBlock, Schedule::kStatic, [&](int b) {
+    for (int i = b * kBlock; i < std::min(n, (b + 1) * kBlock); ++i) {
+      for (int d = 0; d < 3; ++d) out[d][i] += f[d][slot_of[i]];
+    }
+  });
 }
 
 CoulombParameters PppmCoulomb::Parameters() const {

@@ -22,20 +22,28 @@
 //
 // Tuning from a requested absolute RMS force error dF: real-space error by Kolafa & Perram
 // (EwaldRealSpaceError), mesh error by DH's optimal-error functional evaluated numerically
-// (PppmMeshError). Cutoffs of 2..5 mean interparticle distances n^(-1/3) (3.2..8 ion-sphere
-// radii) are tried, each with the alpha that puts the real-space error at dF / sqrt 2, and for
-// each order 3..7 the smallest FFT-friendly mesh whose mesh error is <= dF / sqrt 2; the candidate
-// with the lowest modelled cost (ModelCost in the .cc, fitted to measured phase timings) wins.
-// The choice never depends on the thread count or on timings, so results are reproducible.
+// (PppmMeshError, via a table of its shape in alpha h). Cutoffs of 1.5..6 mean interparticle
+// distances n^(-1/3) are tried with five splits of the error variance between the two parts,
+// each with the alpha that meets its real-space share, and for each order 3..7 the smallest
+// FFT-friendly meshes that meet the mesh share; the candidate with the lowest modelled cost
+// (ModelCost in the .cc, fitted to kernel_benchmark timings) wins. The choice never depends on
+// the thread count or on timings, so results are reproducible.
+//
+// Kernels: spreading and interpolation in 8-wide vector rows (rows carry ghost points), the 3D
+// FFTs by RowFft / ColumnFft (column_fft.h; FFTW for odd meshes or other prime factors), the
+// real space by EwaldRealSpace. With several threads, the real-space sum and the mesh phases run
+// as OpenMP tasks of one parallel region (parallel_loop.h), so the two share the threads
+// without a fixed split.
 //
 // Determinism: particles are sorted by the first mesh line (x, y) their stencil touches (stable
-// counting sort); each mesh x-plane is then filled by one thread that gathers, in a fixed order,
-// from the p x-buckets whose stencils reach it, so the charge mesh is bit-identical for any number
-// of threads. The 3D FFTs are split into 2D plane and 1D column transforms with fixed,
-// deterministic (FFTW_ESTIMATE) plans, shared out between threads; the k-space loops and the force
-// interpolation are independent per plane / per particle, and the energy adds per-plane partial
-// sums in plane order. Not thread-safe: one instance per Simulation. All buffers are allocated in
-// the constructor; ComputeForces allocates nothing.
+// counting sort); the charge mesh is filled in x-chunks >= p - 1 planes wide, the even chunks
+// first, then the odd ones, so no two concurrent chunks touch one mesh point and every point adds
+// its charges in the same order. Every FFT batch, plane and particle block is computed the same
+// way whichever thread runs it; the k-space loops and the force interpolation are independent
+// per batch / per particle, and the energy adds per-batch partial sums in batch order. So the
+// forces and the energy are bit-identical for any number of threads. Not thread-safe: one
+// instance per Simulation. All buffers are allocated in the constructor; ComputeForces
+// allocates nothing itself (the OpenMP runtime keeps its own task records).
 #pragma once
 
 #include <Eigen/Core>
@@ -139,8 +147,7 @@ class PppmCoulomb final : public CoulombSolver {
   PeriodicBox box_;
   Eigen::ArrayXd charge_;
   int threads_;
-  int team_ = 1;             // threads of the mesh phases: threads_, or 1 beside the real space
-  bool concurrent_ = false;  // real space and mesh on one thread each (threads_ == 2)
+  bool tasks_ = false;  // phases run as tasks of ComputeForces's parallel region
   double sum_q2_ = 0.0, total_charge_ = 0.0;
   PppmParameters parameters_;
   double estimated_absolute_error_ = 0.0;
