@@ -241,6 +241,32 @@ TEST(Pppm, EqualChargeGasMatchesConvergedEwald) {
   CheckAccuracy("equal-charge gas", Gas(), GasReference());
 }
 
+// The regime the PPPM benchmarks and the LAMMPS comparison use: number density 0.1 (packing
+// fraction 0.1 pi / 6), N = 8000, absolute force errors 1e-4 and 1e-5 (LAMMPS's convention, in
+// units of the force between unit charges at distance 1).
+TEST(Pppm, EqualChargeGasAtNumberDensity01MeetsAbsoluteAccuracy) {
+  SimulationConfig c;
+  c.particles = 8000;
+  c.packing_fraction = 0.1 * std::numbers::pi / 6.0;
+  c.diameter = 1.0;
+  c.seed = 1;
+  const PeriodicBox box{BoxLength(c)};
+  const System s{box, PlaceSpheres(c, box), Eigen::ArrayXd::Ones(c.particles)};
+  const Reference ref = EwaldReference(s);
+  const double n = static_cast<double>(c.particles);
+  for (double accuracy : {1e-4, 1e-5}) {
+    PppmCoulomb pppm(s.box, s.charge, accuracy, 1.0, 2);
+    Eigen::ArrayX3d force;
+    pppm.ComputeForces(s.position, force);
+    const double error = std::sqrt((force - ref.force).square().sum() / n);
+    const auto p = pppm.Parameters();
+    std::printf("n = 0.1, N = 8000: requested %g measured %.3g (ratio %.2f); M %d p %d rc %.3f\n",
+                accuracy, error, error / accuracy, p.mesh, p.assignment_order, p.real_cutoff);
+    EXPECT_LE(error, accuracy);
+    EXPECT_GE(error, accuracy / 30);
+  }
+}
+
 TEST(Pppm, EnergyOfNonNeutralSystemIsIndependentOfAlpha) {
   const System& s = Gas();
   const Reference& ref = GasReference();
