@@ -22,26 +22,35 @@
 //
 // Tuning from a requested absolute RMS force error dF: real-space error by Kolafa & Perram
 // (EwaldRealSpaceError), mesh error by DH's optimal-error functional evaluated numerically
-// (PppmMeshError). Cutoffs of 2..5 mean interparticle distances n^(-1/3) (3.2..8 ion-sphere
-// radii) are tried, each with the alpha that puts the real-space error at dF / sqrt 2, and for
-// each order 3..7 the smallest FFT-friendly mesh whose mesh error is <= dF / sqrt 2; the candidate
-// with the lowest modelled cost (ModelCost in the .cc, fitted to measured phase timings) wins.
-// The choice never depends on the thread count or on timings, so results are reproducible.
+// (PppmMeshError, via a table of its shape in alpha h). Cutoffs of 1.5..6 mean interparticle
+// distances n^(-1/3) are tried with five splits of the error variance between the two parts,
+// each with the alpha that meets its real-space share, and for each order 3..7 the smallest
+// FFT-friendly meshes that meet the mesh share; the candidate with the lowest modelled cost
+// (ModelCost in the .cc, fitted to kernel_benchmark timings) wins. The choice never depends on
+// the thread count or on timings, so results are reproducible.
+//
+// Kernels: spreading and interpolation in 8-wide vector rows (rows carry ghost points), the 3D
+// FFTs by RowFft / ColumnFft (column_fft.h; FFTW for odd meshes or other prime factors), the
+// real space by EwaldRealSpace. With several threads, the real-space sum and the mesh phases run
+// as OpenMP tasks of one parallel region (parallel_loop.h), so the two share the threads
+// without a fixed split.
 //
 // Determinism: particles are sorted by the first mesh line (x, y) their stencil touches (stable
-// counting sort); each mesh x-plane is then filled by one thread that gathers, in a fixed order,
-// from the p x-buckets whose stencils reach it, so the charge mesh is bit-identical for any number
-// of threads. The 3D FFTs are split into 2D plane and 1D column transforms with fixed,
-// deterministic (FFTW_ESTIMATE) plans, shared out between threads; the k-space loops and the force
-// interpolation are independent per plane / per particle, and the energy adds per-plane partial
-// sums in plane order. Not thread-safe: one instance per Simulation. All buffers are allocated in
-// the constructor; ComputeForces allocates nothing.
+// counting sort); the charge mesh is filled in x-chunks >= p - 1 planes wide, the even chunks
+// first, then the odd ones, so no two concurrent chunks touch one mesh point and every point adds
+// its charges in the same order. Every FFT batch, plane and particle block is computed the same
+// way whichever thread runs it; the k-space loops and the force interpolation are independent
+// per batch / per particle, and the energy adds per-batch partial sums in batch order. So the
+// forces and the energy are bit-identical for any number of threads. Not thread-safe: one
+// instance per Simulation. All buffers are allocated in the constructor; ComputeForces
+// allocates nothing itself (the OpenMP runtime keeps its own task records).
 #pragma once
 
 #include <Eigen/Core>
 #include <memory>
 #include <vector>
 
+#include "granq/coulomb/column_fft.h"
 #include "granq/coulomb/coulomb_solver.h"
 #include "granq/coulomb/ewald_real_space.h"
 #include "granq/coulomb/fftw_plan.h"
@@ -129,13 +138,16 @@ class PppmCoulomb final : public CoulombSolver {
   // The phases of ComputeForces after the real-space sum, in order.
   double ForwardTransform();           // charge mesh field_[0] -> G rho_k_ / V; returns E_mesh
   void FieldComponent(int component);  // -i k_a rho_k_ -> field_[component] (3 per step)
-  void InterpolateForces(Eigen::ArrayX3d& force) const;
+  void InterpolateForces();            // fields -> mesh_force_ (by slot)
+  double MeshForces(const Eigen::ArrayX3d& position);  // the four phases; returns E_mesh
+  void AddMeshForces(Eigen::ArrayX3d& force) const;    // force += mesh_force_ (by particle)
   // Runs the phases one by one for the kernel benchmarks (tests/benchmarks/kernel_benchmark.cc).
   friend struct PppmPhaseAccess;
 
   PeriodicBox box_;
   Eigen::ArrayXd charge_;
   int threads_;
+  bool tasks_ = false;  // phases run as tasks of ComputeForces's parallel region
   double sum_q2_ = 0.0, total_charge_ = 0.0;
   PppmParameters parameters_;
   double estimated_absolute_error_ = 0.0;
@@ -153,7 +165,8 @@ class PppmCoulomb final : public CoulombSolver {
   static constexpr int kGhosts = pppm_detail::kWeightLanes - 1;
   int m_ = 0, mz_ = 0;                        // M and M/2 + 1
   int row_stride_ = 0;                        // M + kGhosts, rounded up
-  int real_stride_ = 0, complex_stride_ = 0;  // x-plane strides, >= M row_stride_, M (M/2 + 1)
+  int complex_row_ = 0;                       // M/2 + 1 rounded up to whole column batches
+  int real_stride_ = 0, complex_stride_ = 0;  // x-plane strides, >= M row_stride_, M complex_row_
   std::vector<int> spread_chunk_;             // first x-plane of each spreading chunk, then M
   fftw::RealBuffer field_[3];
   fftw::ComplexBuffer rho_k_, scratch_k_;
@@ -163,8 +176,13 @@ class PppmCoulomb final : public CoulombSolver {
   fftw::Plan plane_forward_, plane_backward_, column_forward_, column_backward_;
   fftw::Plan column_forward_rest_, column_backward_rest_;  // for a shorter last batch
   static constexpr int kColumnBlock = 32;
-  int column_block_ = 0;    // columns (consecutive (y, z) indices) per batch
-  int column_batches_ = 0;  // batches, the last one possibly shorter
+  bool own_fft_ = false;  // y and x passes by ColumnFft (even M, factors 2, 3, 5, 7)
+  fft::RowFft row_fft_;   // the z pass of own_fft_
+  fft::ColumnFft fft_forward_, fft_backward_;
+  std::vector<fftw::RealBuffer> fft_work_;  // per thread
+  int column_block_ = 0;                    // columns (consecutive (y, z) indices) per batch
+  int column_batches_ = 0;                  // batches, the last one possibly shorter
+  std::vector<int> column_first_;           // first column of each batch
   std::vector<double> column_ky_, column_kz_, column_weight_;  // per column (y, z)
   std::vector<double> batch_energy_;                           // per-batch partial sums of E_mesh
   std::vector<double> influence_;                              // G(k) / V on the half spectrum
@@ -176,11 +194,12 @@ class PppmCoulomb final : public CoulombSolver {
   std::vector<int> first_;      // N x 3
   std::vector<double> offset_;  // N x 3
   std::vector<double> sorted_charge_;
-  std::vector<int> line_of_;                       // per particle: first x * M + first y (sort key)
+  std::vector<int> line_of_;    // per particle: rank of its first line (x, y) (sort key)
+  std::vector<int> line_rank_;  // M^2: order of the lines (x, y) in the sort
   std::vector<int> bucket_start_, bucket_cursor_;  // M^2 + 1 line offsets, write cursors
   std::vector<int> bucket_order_;                  // slot -> particle index
   std::vector<int> slot_of_;                       // particle index -> slot
-  mutable std::vector<double> mesh_force_[3];      // per slot, from InterpolateForces
+  std::vector<double> mesh_force_[3];              // per slot, from InterpolateForces
 };
 
 }  // namespace granq
