@@ -28,9 +28,9 @@ SimulationConfig Gas(int n, int threads, double charge = 0.5) {
 }
 
 // Floating-point operations per pair of the AVX-512 kernel (minimum_image_coulomb.cc), FMA = 2:
-// differences 3, nearest image 3 (the roundings not counted), r^2 5, 1/r 11 (rsqrt14 1, e 3,
-// polynomial 6, product 1), 1/r^3 2, force components 3, row sums 3, column sums 3, energy 1.
-constexpr double kFlopsPerPair = 34.0;
+// differences 3, nearest image 3 (vreducepd), r^2 5, 1/r 11 (rsqrt14 1, e 3, polynomial 6,
+// product 1), 1/r^3 2, row sums 6 and column sums 6 (an FMA of d and 1/r^3 each), energy 1.
+constexpr double kFlopsPerPair = 37.0;
 
 void BM_MinimumImageForce(benchmark::State& state) {
   const int n = static_cast<int>(state.range(0));

@@ -111,9 +111,10 @@ __attribute__((target_clones("arch=x86-64-v3", "default"))) double AccumulateRow
 #ifdef GRANQ_HAVE_AVX512_KERNEL
 #define GRANQ_AVX512 __attribute__((target("avx512f,avx512dq,fma")))
 
-// Nearest image in box units: d - round(d).
+// Nearest image in box units: d - round(d), in one instruction (vreducepd with M = 0 fraction
+// bits kept and round-to-nearest: the same bits as d - vrndscalepd(d), one operation fewer).
 GRANQ_AVX512 inline __m512d NearestImage(__m512d d) {
-  return _mm512_sub_pd(d, _mm512_roundscale_pd(d, _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC));
+  return _mm512_reduce_pd(d, _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC);
 }
 
 // 1/sqrt(r2): y0 = vrsqrt14pd (relative error |d| < 2^-14), then one fourth-order
@@ -129,21 +130,51 @@ GRANQ_AVX512 inline __m512d InverseSqrt(__m512d r2) {
   return _mm512_mul_pd(y0, p);
 }
 
-// One scalar pair (i, j), j > i, with the scalar analogue of the vector arithmetic.
-inline double ScalarPair(Eigen::Index i, Eigen::Index j, const double* x, const double* y,
-                         const double* z, double* bx, double* by, double* bz) {
-  const double dx = x[i] - x[j] - std::nearbyint(x[i] - x[j]);
-  const double dy = y[i] - y[j] - std::nearbyint(y[i] - y[j]);
-  const double dz = z[i] - z[j] - std::nearbyint(z[i] - z[j]);
-  const double inv_r = 1.0 / std::sqrt(dx * dx + dy * dy + dz * dz);
-  const double inv_r3 = inv_r * inv_r * inv_r;
-  bx[i] += dx * inv_r3;
-  by[i] += dy * inv_r3;
-  bz[i] += dz * inv_r3;
-  bx[j] -= dx * inv_r3;
-  by[j] -= dy * inv_r3;
-  bz[j] -= dz * inv_r3;
-  return inv_r;
+// Nearest-image differences v[first[l]] - v[second[l]] of one block's coordinates.
+GRANQ_AVX512 inline __m512d PairDifference(__m512i first, __m512i second, __m512d v) {
+  return NearestImage(
+      _mm512_sub_pd(_mm512_permutexvar_pd(first, v), _mm512_permutexvar_pd(second, v)));
+}
+
+// The pairs inside one row block [i0, i1), i1 - i0 <= 4, as one vector: lane l holds the pair
+// (i0 + kFirst[l], i0 + kSecond[l]); the forces are added to the two partners lane by lane in a
+// fixed order. Returns the sum of 1/s.
+GRANQ_AVX512 inline double BlockInternalPairs(Eigen::Index i0, Eigen::Index i1, const double* x,
+                                              const double* y, const double* z, double* bx,
+                                              double* by, double* bz) {
+  static_assert(kRowBlock == 4, "the pair table below is for blocks of 4 rows");
+  constexpr int kFirst[6] = {0, 0, 0, 1, 1, 2};
+  constexpr int kSecond[6] = {1, 2, 3, 2, 3, 3};
+  // Lanes whose pair lies inside a block of 1, 2, 3 or 4 rows.
+  constexpr __mmask8 kPairs[5] = {0x00, 0x00, 0x01, 0x0B, 0x3F};
+  const int rows = static_cast<int>(i1 - i0);
+  const __mmask8 pairs = kPairs[rows];
+  if (pairs == 0) return 0.0;
+  const __mmask8 loaded = static_cast<__mmask8>((1u << rows) - 1u);
+  const __m512i first = _mm512_setr_epi64(0, 0, 0, 1, 1, 2, 0, 0);
+  const __m512i second = _mm512_setr_epi64(1, 2, 3, 2, 3, 3, 0, 0);
+  const __m512d dx = PairDifference(first, second, _mm512_maskz_loadu_pd(loaded, x + i0));
+  const __m512d dy = PairDifference(first, second, _mm512_maskz_loadu_pd(loaded, y + i0));
+  const __m512d dz = PairDifference(first, second, _mm512_maskz_loadu_pd(loaded, z + i0));
+  // Unused lanes compare equal positions (r2 = 0): masked off before any use.
+  const __m512d r2 = _mm512_fmadd_pd(dz, dz, _mm512_fmadd_pd(dy, dy, _mm512_mul_pd(dx, dx)));
+  const __m512d inv_r = _mm512_maskz_mov_pd(pairs, InverseSqrt(r2));
+  const __m512d inv_r3 = _mm512_mul_pd(_mm512_mul_pd(inv_r, inv_r), inv_r);
+  alignas(64) double px[8], py[8], pz[8];
+  _mm512_store_pd(px, _mm512_mul_pd(dx, inv_r3));
+  _mm512_store_pd(py, _mm512_mul_pd(dy, inv_r3));
+  _mm512_store_pd(pz, _mm512_mul_pd(dz, inv_r3));
+  for (int l = 0; l < 6; ++l) {
+    if (!(pairs >> l & 1)) continue;
+    const Eigen::Index i = i0 + kFirst[l], j = i0 + kSecond[l];
+    bx[i] += px[l];
+    by[i] += py[l];
+    bz[i] += pz[l];
+    bx[j] -= px[l];
+    by[j] -= py[l];
+    bz[j] -= pz[l];
+  }
+  return _mm512_reduce_add_pd(inv_r);
 }
 
 // One column vector j .. j + 7 (lanes beyond `lanes` unused) against the rows of a block.
@@ -166,15 +197,14 @@ GRANQ_AVX512 inline void RowBlockAgainstVector(Eigen::Index j, __mmask8 lanes, c
     // Masked lanes are zeroed before they reach any sum (their r2 may be anything).
     const __m512d inv_r = kMasked ? _mm512_maskz_mov_pd(lanes, InverseSqrt(r2)) : InverseSqrt(r2);
     const __m512d inv_r3 = _mm512_mul_pd(_mm512_mul_pd(inv_r, inv_r), inv_r);
-    const __m512d px = _mm512_mul_pd(dx, inv_r3);
-    const __m512d py = _mm512_mul_pd(dy, inv_r3);
-    const __m512d pz = _mm512_mul_pd(dz, inv_r3);
-    fx[r] = _mm512_add_pd(fx[r], px);
-    fy[r] = _mm512_add_pd(fy[r], py);
-    fz[r] = _mm512_add_pd(fz[r], pz);
-    gx = _mm512_add_pd(gx, px);
-    gy = _mm512_add_pd(gy, py);
-    gz = _mm512_add_pd(gz, pz);
+    // The pair force d / |d|^3 goes into the row sums and the column sums by one FMA each,
+    // never formed on its own (6 operations instead of 9).
+    fx[r] = _mm512_fmadd_pd(dx, inv_r3, fx[r]);
+    fy[r] = _mm512_fmadd_pd(dy, inv_r3, fy[r]);
+    fz[r] = _mm512_fmadd_pd(dz, inv_r3, fz[r]);
+    gx = _mm512_fmadd_pd(dx, inv_r3, gx);
+    gy = _mm512_fmadd_pd(dy, inv_r3, gy);
+    gz = _mm512_fmadd_pd(dz, inv_r3, gz);
     e = _mm512_add_pd(e, inv_r);
   }
   energy = _mm512_add_pd(energy, e);
@@ -223,12 +253,9 @@ GRANQ_AVX512 double AccumulateRowsAvx512(Eigen::Index begin, Eigen::Index end, E
                                          const double* x, const double* y, const double* z,
                                          double* bx, double* by, double* bz) {
   double energy = 0.0;
-  // Pairs inside each row block (and all pairs of a short last block), scalar.
-  for (Eigen::Index i0 = begin; i0 < end; i0 += kRowBlock) {
-    const Eigen::Index i1 = std::min(i0 + kRowBlock, n);
-    for (Eigen::Index i = i0; i < i1; ++i)
-      for (Eigen::Index j = i + 1; j < i1; ++j) energy += ScalarPair(i, j, x, y, z, bx, by, bz);
-  }
+  // Pairs inside each row block (and all pairs of a short last block).
+  for (Eigen::Index i0 = begin; i0 < end; i0 += kRowBlock)
+    energy += BlockInternalPairs(i0, std::min(i0 + kRowBlock, n), x, y, z, bx, by, bz);
   // Full row blocks against the columns past them, tile by tile.
   __m512d energy_lanes = _mm512_setzero_pd();
   for (Eigen::Index tile = (begin / kTile) * kTile; tile < n; tile += kTile) {
@@ -300,33 +327,33 @@ double MinimumImageCoulomb::ComputeForces(const Eigen::ArrayX3d& position, Eigen
   const double* z = scaled_.col(2).data();
   const bool avx512 = kernel_ == Kernel::kAvx512;
 
-#pragma omp parallel for schedule(dynamic, 1) num_threads(threads_)
-  for (int c = 0; c < kChunks; ++c) {
-    double* bx = chunk_force_.col(3 * c).data();
-    double* by = chunk_force_.col(3 * c + 1).data();
-    double* bz = chunk_force_.col(3 * c + 2).data();
-    // Chunk c touches rows >= its first row only.
-    const Eigen::Index first = chunk_begin_[c];
-    std::fill(bx + first, bx + n, 0.0);
-    std::fill(by + first, by + n, 0.0);
-    std::fill(bz + first, bz + n, 0.0);
-#ifdef GRANQ_HAVE_AVX512_KERNEL
-    if (avx512) {
-      chunk_energy_[c] = AccumulateRowsAvx512(first, chunk_begin_[c + 1], n, x, y, z, bx, by, bz);
-      continue;
-    }
-#endif
-    chunk_energy_[c] = AccumulateRowsPortable(first, chunk_begin_[c + 1], n, x, y, z, bx, by, bz);
-  }
-
-  // Sum the chunk buffers in chunk order (bit-identical whatever the thread count); box units
-  // back to physical: F = q^2 s / (L^2 |s|^3), E = q^2 / (L |s|).
   force.resize(n, 3);
   const double force_unit = charge_squared_ / (length * length);
-  // Chunk c only wrote rows >= its first row: add the buffers chunk after chunk, per thread on
-  // a fixed slice of rows, so that every element sums its chunks in chunk order.
+  // One parallel region: the chunks, then (after the barrier of the loop) the sum of the chunk
+  // buffers in chunk order, so that the result is bit-identical whatever the thread count.
 #pragma omp parallel num_threads(threads_)
   {
+#pragma omp for schedule(dynamic, 1)
+    for (int c = 0; c < kChunks; ++c) {
+      double* bx = chunk_force_.col(3 * c).data();
+      double* by = chunk_force_.col(3 * c + 1).data();
+      double* bz = chunk_force_.col(3 * c + 2).data();
+      // Chunk c touches rows >= its first row only.
+      const Eigen::Index first = chunk_begin_[c];
+      std::fill(bx + first, bx + n, 0.0);
+      std::fill(by + first, by + n, 0.0);
+      std::fill(bz + first, bz + n, 0.0);
+#ifdef GRANQ_HAVE_AVX512_KERNEL
+      if (avx512) {
+        chunk_energy_[c] = AccumulateRowsAvx512(first, chunk_begin_[c + 1], n, x, y, z, bx, by, bz);
+        continue;
+      }
+#endif
+      chunk_energy_[c] = AccumulateRowsPortable(first, chunk_begin_[c + 1], n, x, y, z, bx, by, bz);
+    }
+    // Box units back to physical: F = q^2 s / (L^2 |s|^3), E = q^2 / (L |s|). Chunk c only
+    // wrote rows >= its first row: each thread adds the buffers chunk after chunk on a fixed
+    // slice of rows, so that every element sums its chunks in chunk order.
     const int threads = omp_get_num_threads(), t = omp_get_thread_num();
     const Eigen::Index lo = n * t / threads, hi = n * (t + 1) / threads;
     for (int k = 0; k < 3; ++k) {
