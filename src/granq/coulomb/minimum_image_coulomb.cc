@@ -35,11 +35,14 @@ constexpr Eigen::Index kTile = 512;
 // SSE2 clones add in the same order and give the same bits.
 constexpr int kLanes = 8;
 
-// Nearest image of a box-unit difference in (-1, 1), branch-free.
+// Nearest image of a box-unit difference in (-1, 1): d - round(d), the rounding by adding and
+// subtracting 1.5 * 2^52 (exact to nearest, ties to even, for |d| < 2^51; kept as written since
+// the engine is compiled without -ffast-math). Plain arithmetic, so the loop vectorises on every
+// instruction set, unlike comparisons (if-converted by GCC 12 only sometimes) or nearbyint (a
+// libm call below SSE4.1).
 inline double Nearest(double d) {
-  d -= static_cast<double>(d > 0.5);
-  d += static_cast<double>(d < -0.5);
-  return d;
+  constexpr double kRound = 6755399441055744.0;
+  return d - ((d + kRound) - kRound);
 }
 
 // Pair forces (unit charges, box units) of rows [begin, end) against all j > i, added to
