@@ -5,6 +5,9 @@
 #include <immintrin.h>
 #include <omp.h>
 
+#include <cmath>
+#include <numbers>
+
 // GCC 12's _mm512_reduce_add_pd starts from _mm512_undefined_pd(), which -Wuninitialized reports.
 #pragma GCC diagnostic ignored "-Wuninitialized"
 
@@ -103,15 +106,14 @@ BENCHMARK(BM_HybridStep)
     ->Unit(benchmark::kMicrosecond)
     ->UseRealTime();
 
-// Ewald at relative accuracy 1e-4 (of the OCP force scale at T = 1), equal charges q = 1,
-// packing fraction 0.1: time per force evaluation and the tuned parameters.
-void BM_EwaldForce(benchmark::State& state) {
-  const int n = static_cast<int>(state.range(0));
-  auto config = Gas(n, static_cast<int>(state.range(1)), 1.0);
+// Times the Ewald force evaluation of `config`'s gas (unit charges) at the absolute RMS force
+// error `error(box)`, relative to `scale(box)`, and reports the tuned parameters.
+template <typename Error, typename Scale>
+void TimeEwald(benchmark::State& state, const SimulationConfig& config, Error error, Scale scale) {
   const PeriodicBox box{BoxLength(config)};
   const Eigen::ArrayX3d position = PlaceSpheres(config, box);
-  const double scale = CoulombForceScale(config, box);
-  EwaldCoulomb ewald(box, Eigen::ArrayXd::Ones(n), 1e-4 * scale, scale, config.threads);
+  EwaldCoulomb ewald(box, Eigen::ArrayXd::Ones(config.particles), error(box), scale(box),
+                     config.threads);
   Eigen::ArrayX3d force;
   for (auto _ : state) benchmark::DoNotOptimize(ewald.ComputeForces(position, force));
   const auto p = ewald.Parameters();
@@ -120,9 +122,41 @@ void BM_EwaldForce(benchmark::State& state) {
   state.counters["n_max"] = p.k_cutoff;
   state.counters["est_error"] = p.estimated_error;
 }
+
+// Ewald at relative accuracy 1e-4 (of the OCP force scale at T = 1), equal charges q = 1,
+// packing fraction 0.1: time per force evaluation and the tuned parameters.
+void BM_EwaldForce(benchmark::State& state) {
+  const auto config = Gas(static_cast<int>(state.range(0)), static_cast<int>(state.range(1)), 1.0);
+  auto scale = [&](const PeriodicBox& box) { return CoulombForceScale(config, box); };
+  TimeEwald(
+      state, config, [&](const PeriodicBox& box) { return 1e-4 * scale(box); }, scale);
+}
 BENCHMARK(BM_EwaldForce)
     ->ArgsProduct({{1000, 8000, 64000}, {2}})
     ->ArgNames({"N", "threads"})
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime();
+
+// Ewald at number density 0.1 (packing fraction 0.1 pi / 6, d = 1), equal charges q = 1, with
+// LAMMPS's accuracy convention (as BM_PppmDensity in pppm_benchmark.cc): an absolute RMS force
+// error in units of the force between two unit charges at distance 1; third argument -log10 of
+// it. The setting of the LAMMPS comparison (tests/benchmarks/side_by_side.py).
+void BM_EwaldDensity(benchmark::State& state) {
+  const int n = static_cast<int>(state.range(0));
+  const int threads = static_cast<int>(state.range(1));
+  const double error = std::pow(10.0, -static_cast<double>(state.range(2)));
+  SimulationConfig config = Gas(n, threads, 1.0);
+  config.packing_fraction = 0.1 * std::numbers::pi / 6.0;
+  config.diameter = 1.0;
+  TimeEwald(
+      state, config, [&](const PeriodicBox&) { return error; },
+      [&](const PeriodicBox& box) {  // OCP, T0 = 1
+        return std::sqrt(4.0 * std::numbers::pi * n / box.Volume());
+      });
+}
+BENCHMARK(BM_EwaldDensity)
+    ->ArgsProduct({{1000, 8000}, {1, 2}, {5}})
+    ->ArgNames({"N", "threads", "acc"})
     ->Unit(benchmark::kMillisecond)
     ->UseRealTime();
 

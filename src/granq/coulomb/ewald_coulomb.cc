@@ -1,5 +1,7 @@
 #include "granq/coulomb/ewald_coulomb.h"
 
+#include <omp.h>
+
 #include <algorithm>
 #include <cmath>
 #include <numbers>
@@ -52,6 +54,140 @@ EwaldParameters TuneEwald(double sum_q2, Eigen::Index n, double length, double a
   return p;
 }
 
+namespace {
+
+// Particles per block of the force pass (its xy factors and accumulators stay in L1).
+constexpr Eigen::Index kForceBlock = 256;
+// Partial-sum lanes of the structure factors: fixed, whatever the vector width.
+constexpr int kLanes = 8;
+
+#define GRANQ_CLONES __attribute__((target_clones("arch=x86-64-v4", "arch=x86-64-v3", "default")))
+
+// Columns 0..n_max of cos / sin (m k1 x_i) (leading dimension ld) for particles [i0, i1): libm
+// for m = 1, then the angle-addition recurrence column by column (vectorised over particles).
+GRANQ_CLONES void PhaseTables(Eigen::Index i0, Eigen::Index i1, Eigen::Index ld, int nm, double k1,
+                              const double* x, double* c, double* s) {
+  for (Eigen::Index i = i0; i < i1; ++i) {
+    c[i] = 1.0;
+    s[i] = 0.0;
+    c[ld + i] = std::cos(k1 * x[i]);
+    s[ld + i] = std::sin(k1 * x[i]);
+  }
+  for (int m = 2; m <= nm; ++m) {
+    const double* __restrict c1 = c + ld;
+    const double* __restrict s1 = s + ld;
+    const double* __restrict cp = c + (m - 1) * ld;
+    const double* __restrict sp = s + (m - 1) * ld;
+    double* __restrict cm = c + m * ld;
+    double* __restrict sm = s + m * ld;
+    for (Eigen::Index i = i0; i < i1; ++i) {
+      cm[i] = cp[i] * c1[i] - sp[i] * s1[i];
+      sm[i] = sp[i] * c1[i] + cp[i] * s1[i];
+    }
+  }
+}
+
+// The x and y tables of a group: columns a and |b| (sin negated for b < 0).
+struct Tables {
+  const double *cx, *sx, *cy, *sy;
+  double sign_y;
+};
+
+Tables TablesOf(int a, int b, const Eigen::ArrayXXd* cos, const Eigen::ArrayXXd* sin) {
+  const int ab = b < 0 ? -b : b;
+  return {cos[0].col(a).data(), sin[0].col(a).data(), cos[1].col(ab).data(), sin[1].col(ab).data(),
+          b < 0 ? -1.0 : 1.0};
+}
+
+// (q_i) exp(i(a k1 x_i + b k1 y_i)) for i in [i0, i1) into (re[i - i0], im[i - i0]); q may be
+// null (1).
+GRANQ_CLONES void XyPhase(Eigen::Index i0, Eigen::Index i1, const Tables& t, const double* q,
+                          double* __restrict re, double* __restrict im) {
+  const double* __restrict cx = t.cx;
+  const double* __restrict sx = t.sx;
+  const double* __restrict cy = t.cy;
+  const double* __restrict sy = t.sy;
+  const double sign = t.sign_y;
+  if (q == nullptr) {
+    for (Eigen::Index i = i0; i < i1; ++i) {
+      const double yi = sign * sy[i];
+      re[i - i0] = cx[i] * cy[i] - sx[i] * yi;
+      im[i - i0] = cx[i] * yi + sx[i] * cy[i];
+    }
+  } else {
+    for (Eigen::Index i = i0; i < i1; ++i) {
+      const double yi = sign * sy[i];
+      re[i - i0] = q[i] * (cx[i] * cy[i] - sx[i] * yi);
+      im[i - i0] = q[i] * (cx[i] * yi + sx[i] * cy[i]);
+    }
+  }
+}
+
+inline double LaneSum(const double* v) {
+  return ((v[0] + v[1]) + (v[2] + v[3])) + ((v[4] + v[5]) + (v[6] + v[7]));
+}
+
+// S(a, b, +-c) for c = 0..c_max from the group's xy factors (xr, xi, charges included) and the
+// z tables (leading dimension n): with A = sum xr cz, B = sum xi sz, C = sum xr sz,
+// D = sum xi cz, S(+c) = (A - B, C + D) and S(-c) = (A + B, D - C). Particle j goes to lane
+// j mod 8; the lanes are added in a fixed tree.
+GRANQ_CLONES void StructureFactors(Eigen::Index n, int c_max, const double* __restrict xr,
+                                   const double* __restrict xi, const double* cz_table,
+                                   const double* sz_table, double* p_re, double* p_im, double* m_re,
+                                   double* m_im) {
+  for (int c = 0; c <= c_max; ++c) {
+    const double* __restrict cz = cz_table + c * n;
+    const double* __restrict sz = sz_table + c * n;
+    alignas(64) double sa[kLanes] = {}, sb[kLanes] = {}, sc[kLanes] = {}, sd[kLanes] = {};
+    Eigen::Index j = 0;
+    for (; j + kLanes <= n; j += kLanes) {
+#pragma omp simd
+      for (int l = 0; l < kLanes; ++l) {
+        sa[l] += xr[j + l] * cz[j + l];
+        sb[l] += xi[j + l] * sz[j + l];
+        sc[l] += xr[j + l] * sz[j + l];
+        sd[l] += xi[j + l] * cz[j + l];
+      }
+    }
+    for (int l = 0; j < n; ++j, ++l) {
+      sa[l] += xr[j] * cz[j];
+      sb[l] += xi[j] * sz[j];
+      sc[l] += xr[j] * sz[j];
+      sd[l] += xi[j] * cz[j];
+    }
+    const double a = LaneSum(sa), b = LaneSum(sb), cc = LaneSum(sc), d = LaneSum(sd);
+    p_re[c] = a - b;
+    p_im[c] = cc + d;
+    m_re[c] = a + b;
+    m_im[c] = d - cc;
+  }
+}
+
+// One group's force terms for particles [i0, i1) (xy factors xr, xi and accumulators g, fz
+// indexed from i0): with the coefficients A = f (Re S+ + Re S-), B = f (Im S+ + Im S-),
+// C = f (Re S+ - Re S-), D = f (Im S+ - Im S-), g+ + g- = cz (xi A - xr B) + sz (xr C + xi D)
+// (times a, b for x, y) and g+ - g- = cz (xi C - xr D) + sz (xr A + xi B) (times c for z).
+GRANQ_CLONES void ForceBlock(Eigen::Index i0, Eigen::Index i1, Eigen::Index n, int c_max,
+                             const double* __restrict xr, const double* __restrict xi,
+                             const double* cz_table, const double* sz_table, const double* ca,
+                             const double* cb, const double* cc, const double* cd,
+                             double* __restrict g, double* __restrict fz) {
+  const Eigen::Index len = i1 - i0;
+  for (int c = 0; c <= c_max; ++c) {
+    const double* __restrict cz = cz_table + c * n + i0;
+    const double* __restrict sz = sz_table + c * n + i0;
+    const double a = ca[c], b = cb[c], d_c = cc[c], d = cd[c], kz = c;
+    for (Eigen::Index l = 0; l < len; ++l) {
+      const double u = xi[l] * a - xr[l] * b, v = xr[l] * d_c + xi[l] * d;
+      const double w = xi[l] * d_c - xr[l] * d, z = xr[l] * a + xi[l] * b;
+      g[l] += cz[l] * u + sz[l] * v;
+      fz[l] += kz * (cz[l] * w + sz[l] * z);
+    }
+  }
+}
+
+}  // namespace
+
 EwaldCoulomb::EwaldCoulomb(const PeriodicBox& box, Eigen::ArrayXd charges, double rms_force_error,
                            double force_scale, int threads)
     : box_(box), charge_(std::move(charges)), threads_(std::max(1, threads)) {
@@ -82,31 +218,37 @@ void EwaldCoulomb::Configure(const EwaldParameters& parameters) {
   const Eigen::Index n = charge_.size();
   real_space_ =
       std::make_unique<EwaldRealSpace>(box_, n, parameters.alpha, parameters.cutoff, threads_);
-  // Half space: n_x > 0, or n_x = 0 and n_y > 0, or n_x = n_y = 0 and n_z > 0.
   const int nm = parameters.n_max;
   const double two_pi_over_l = 2.0 * std::numbers::pi / box_.length;
   const double alpha2 = parameters.alpha * parameters.alpha;
-  k_index_.clear();
+  groups_.clear();
   k_factor_.clear();
+  num_k_ = 0;
   for (int a = 0; a <= nm; ++a) {
-    for (int b = -nm; b <= nm; ++b) {
-      for (int c = -nm; c <= nm; ++c) {
-        if (a * a + b * b + c * c > nm * nm) continue;
-        if (a == 0 && (b < 0 || (b == 0 && c <= 0))) continue;
-        const double k2 = two_pi_over_l * two_pi_over_l * (a * a + b * b + c * c);
-        k_index_.push_back({a, b, c});
+    for (int b = a == 0 ? 0 : -nm; b <= nm; ++b) {
+      if (a * a + b * b > nm * nm) continue;
+      const int c_max = static_cast<int>(std::floor(std::sqrt(nm * nm - a * a - b * b + 0.5)));
+      if (a == 0 && b == 0 && c_max == 0) continue;
+      groups_.push_back({a, b, c_max, static_cast<int>(k_factor_.size())});
+      for (int c = 0; c <= c_max; ++c) {
+        const int n2 = a * a + b * b + c * c;
+        const double k2 = two_pi_over_l * two_pi_over_l * n2;
         // k and -k together: (4 pi / V) exp(-k^2 / 4 alpha^2) / k^2, so E_recip = sum f |S|^2.
-        k_factor_.push_back(2.0 * 2.0 * std::numbers::pi / box_.Volume() *
-                            std::exp(-k2 / (4.0 * alpha2)) / k2);
+        k_factor_.push_back(n2 == 0 ? 0.0
+                                    : 2.0 * 2.0 * std::numbers::pi / box_.Volume() *
+                                          std::exp(-k2 / (4.0 * alpha2)) / k2);
+        num_k_ += n2 == 0 ? 0 : (c > 0 && (a > 0 || b > 0) ? 2 : 1);
       }
     }
   }
   for (int axis = 0; axis < 3; ++axis) {
-    cos_[axis].resize(n, 2 * nm + 1);
-    sin_[axis].resize(n, 2 * nm + 1);
+    cos_[axis].resize(n, nm + 1);
+    sin_[axis].resize(n, nm + 1);
   }
-  s_re_.assign(k_index_.size(), 0.0);
-  s_im_.assign(k_index_.size(), 0.0);
+  for (auto* v : {&sp_re_, &sp_im_, &sm_re_, &sm_im_, &coef_a_, &coef_b_, &coef_c_, &coef_d_}) {
+    v->assign(k_factor_.size(), 0.0);
+  }
+  scratch_.assign(threads_, std::vector<double>(std::max<Eigen::Index>(2 * n, 6 * kForceBlock)));
 }
 
 double EwaldCoulomb::ComputeForces(const Eigen::ArrayX3d& position, Eigen::ArrayX3d& force) {
@@ -117,66 +259,85 @@ double EwaldCoulomb::ComputeForces(const Eigen::ArrayX3d& position, Eigen::Array
   force.setZero(n, 3);
   const double real_energy = real_space_->AddForces(position, charge_, force);
 
-  // exp(i m k1 x) for m = -n_max..n_max by recurrence from exp(i k1 x) (column m + n_max).
-#pragma omp parallel for schedule(static) num_threads(threads_)
-  for (Eigen::Index i = 0; i < n; ++i) {
-    for (int axis = 0; axis < 3; ++axis) {
-      const double phase = two_pi_over_l * position(i, axis);
-      const double c1 = std::cos(phase), s1 = std::sin(phase);
-      auto& c = cos_[axis];
-      auto& s = sin_[axis];
-      c(i, nm) = 1.0;
-      s(i, nm) = 0.0;
-      for (int m = 1; m <= nm; ++m) {
-        c(i, nm + m) = c(i, nm + m - 1) * c1 - s(i, nm + m - 1) * s1;
-        s(i, nm + m) = s(i, nm + m - 1) * c1 + c(i, nm + m - 1) * s1;
-        c(i, nm - m) = c(i, nm + m);
-        s(i, nm - m) = -s(i, nm + m);
+  const Eigen::Index blocks = (n + kForceBlock - 1) / kForceBlock;
+  const int num_groups = static_cast<int>(groups_.size());
+  const double* q = charge_.data();
+  double recip_energy = 0.0;
+#pragma omp parallel num_threads(threads_)
+  {
+    // cos / sin (m k1 x) for m = 0..n_max, per particle block.
+#pragma omp for schedule(static)
+    for (Eigen::Index blk = 0; blk < blocks; ++blk) {
+      const Eigen::Index i0 = blk * kForceBlock, i1 = std::min(n, i0 + kForceBlock);
+      for (int axis = 0; axis < 3; ++axis) {
+        PhaseTables(i0, i1, n, nm, two_pi_over_l, position.col(axis).data(), cos_[axis].data(),
+                    sin_[axis].data());
       }
     }
-  }
-  // Structure factors S(k) = sum_j q_j exp(i k.r_j), particles in index order.
-  const int num_k = static_cast<int>(k_index_.size());
-#pragma omp parallel for schedule(dynamic, 8) num_threads(threads_)
-  for (int k = 0; k < num_k; ++k) {
-    const int a = k_index_[k][0] + nm, b = k_index_[k][1] + nm, c = k_index_[k][2] + nm;
-    double re = 0.0, im = 0.0;
-    for (Eigen::Index j = 0; j < n; ++j) {
-      // exp(i(a + b + c)) = product of the three axis factors.
-      const double xr = cos_[0](j, a), xi = sin_[0](j, a);
-      const double yr = cos_[1](j, b), yi = sin_[1](j, b);
-      const double zr = cos_[2](j, c), zi = sin_[2](j, c);
-      const double xyr = xr * yr - xi * yi, xyi = xr * yi + xi * yr;
-      re += charge_[j] * (xyr * zr - xyi * zi);
-      im += charge_[j] * (xyr * zi + xyi * zr);
+    // Structure factors, one (a, b) group per iteration.
+    double* xy = scratch_[omp_get_thread_num()].data();
+#pragma omp for schedule(dynamic, 1)
+    for (int g = 0; g < num_groups; ++g) {
+      const KGroup& k = groups_[g];
+      const Tables t = TablesOf(k.a, k.b, cos_, sin_);
+      XyPhase(0, n, t, q, xy, xy + n);
+      StructureFactors(n, k.c_max, xy, xy + n, cos_[2].data(), sin_[2].data(),
+                       sp_re_.data() + k.first, sp_im_.data() + k.first, sm_re_.data() + k.first,
+                       sm_im_.data() + k.first);
+      // k = 0 and -c outside the half space (a = b = 0; c = 0 is +c only) contribute nothing.
+      const int e = k.first;
+      sm_re_[e] = sm_im_[e] = 0.0;
+      if (k.a == 0 && k.b == 0) {
+        sp_re_[e] = sp_im_[e] = 0.0;
+        for (int c = 0; c <= k.c_max; ++c) sm_re_[e + c] = sm_im_[e + c] = 0.0;
+      }
     }
-    s_re_[k] = re;
-    s_im_[k] = im;
-  }
-  double recip_energy = 0.0;
-  for (int k = 0; k < num_k; ++k) {
-    recip_energy += k_factor_[k] * (s_re_[k] * s_re_[k] + s_im_[k] * s_im_[k]);
-  }
-  // F_i = 2 q_i sum_k f_k k [sin(k.r_i) Re S - cos(k.r_i) Im S] over the half space (the -k
-  // term equals the k term), k-vectors in fixed order.
-#pragma omp parallel for schedule(static) num_threads(threads_)
-  for (Eigen::Index i = 0; i < n; ++i) {
-    double fx = 0.0, fy = 0.0, fz = 0.0;
-    for (int k = 0; k < num_k; ++k) {
-      const int a = k_index_[k][0] + nm, b = k_index_[k][1] + nm, c = k_index_[k][2] + nm;
-      const double xr = cos_[0](i, a), xi = sin_[0](i, a);
-      const double yr = cos_[1](i, b), yi = sin_[1](i, b);
-      const double zr = cos_[2](i, c), zi = sin_[2](i, c);
-      const double xyr = xr * yr - xi * yi, xyi = xr * yi + xi * yr;
-      const double cos_kr = xyr * zr - xyi * zi, sin_kr = xyr * zi + xyi * zr;
-      const double g = 2.0 * k_factor_[k] * (sin_kr * s_re_[k] - cos_kr * s_im_[k]);
-      fx += g * k_index_[k][0];
-      fy += g * k_index_[k][1];
-      fz += g * k_index_[k][2];
+#pragma omp single
+    {
+      const size_t entries = k_factor_.size();
+      for (size_t e = 0; e < entries; ++e) {
+        const double f = k_factor_[e];
+        recip_energy += f * ((sp_re_[e] * sp_re_[e] + sp_im_[e] * sp_im_[e]) +
+                             (sm_re_[e] * sm_re_[e] + sm_im_[e] * sm_im_[e]));
+        coef_a_[e] = f * (sp_re_[e] + sm_re_[e]);
+        coef_b_[e] = f * (sp_im_[e] + sm_im_[e]);
+        coef_c_[e] = f * (sp_re_[e] - sm_re_[e]);
+        coef_d_[e] = f * (sp_im_[e] - sm_im_[e]);
+      }
     }
-    force(i, 0) += charge_[i] * two_pi_over_l * fx;
-    force(i, 1) += charge_[i] * two_pi_over_l * fy;
-    force(i, 2) += charge_[i] * two_pi_over_l * fz;
+    // F_i = 2 q_i sum_k f_k k [sin(k.r_i) Re S - cos(k.r_i) Im S] over the half space (the -k
+    // term equals the k term), k-vectors in a fixed order for every particle.
+#pragma omp for schedule(static)
+    for (Eigen::Index blk = 0; blk < blocks; ++blk) {
+      const Eigen::Index i0 = blk * kForceBlock, i1 = std::min(n, i0 + kForceBlock);
+      const Eigen::Index len = i1 - i0;
+      double* xr = xy;
+      double* xi = xy + kForceBlock;
+      double* g = xy + 2 * kForceBlock;
+      double* fx = xy + 3 * kForceBlock;
+      double* fy = xy + 4 * kForceBlock;
+      double* fz = xy + 5 * kForceBlock;
+      std::fill(fx, fx + 3 * kForceBlock, 0.0);
+      for (const KGroup& k : groups_) {
+        const Tables t = TablesOf(k.a, k.b, cos_, sin_);
+        XyPhase(i0, i1, t, nullptr, xr, xi);
+        std::fill(g, g + len, 0.0);
+        ForceBlock(i0, i1, n, k.c_max, xr, xi, cos_[2].data(), sin_[2].data(),
+                   coef_a_.data() + k.first, coef_b_.data() + k.first, coef_c_.data() + k.first,
+                   coef_d_.data() + k.first, g, fz);
+        const double a = k.a, b = k.b;
+        for (Eigen::Index l = 0; l < len; ++l) {
+          fx[l] += a * g[l];
+          fy[l] += b * g[l];
+        }
+      }
+      for (Eigen::Index l = 0; l < len; ++l) {
+        const double s = 2.0 * two_pi_over_l * q[i0 + l];
+        force(i0 + l, 0) += s * fx[l];
+        force(i0 + l, 1) += s * fy[l];
+        force(i0 + l, 2) += s * fz[l];
+      }
+    }
   }
   const double alpha = parameters_.alpha;
   const double self_energy = -alpha / std::sqrt(std::numbers::pi) * sum_q2_;

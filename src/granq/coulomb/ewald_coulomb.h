@@ -11,8 +11,12 @@
 // estimates of Kolafa & Perram (1992):
 //   dF_real  = 2 sum q^2 / sqrt(N r_c V) exp(-alpha^2 r_c^2),
 //   dF_recip = 2 sum q^2 alpha / (pi L) sqrt(pi / (n_max N)) ... (see ewald_coulomb.cc).
-// Determinism: S(k) sums particles in index order, forces sum k-vectors in a fixed order, so
-// results do not depend on the thread count. Not thread-safe: one instance per Simulation.
+// Reciprocal sum vectorised over particles: per (n_x, n_y) the xy phase factors of all particles
+// are built once, then each n_z = +-c pair of structure factors is a sum over particles (8 fixed
+// partial-sum lanes); the forces likewise loop over particles innermost, per particle block.
+// Determinism: each S(k) is summed by one thread in a fixed order, each particle's force sums
+// the k-vectors in a fixed order, so results do not depend on the thread count. Not thread-safe:
+// one instance per Simulation.
 #pragma once
 
 #include <array>
@@ -63,13 +67,25 @@ class EwaldCoulomb final : public CoulombSolver {
   EwaldParameters parameters_;
   double estimated_error_ = 0.0;  // relative
   std::unique_ptr<EwaldRealSpace> real_space_;
-  // Half space of k-vectors (n and -n give the same term): integer components and the factor
-  // (4 pi / V) exp(-k^2 / 4 alpha^2) / k^2.
-  std::vector<std::array<int, 3>> k_index_;
+  // Half space of k-vectors (n and -n give the same term) in groups of equal (n_x, n_y) = (a, b):
+  // a > 0 with any b, or a = 0 with b >= 0; each group holds n_z = +-c for c = 0..c_max (only
+  // c > 0 for a = b = 0, only +0 for c = 0). Entries of group g at first + c.
+  struct KGroup {
+    int a, b, c_max, first;
+  };
+  std::vector<KGroup> groups_;
+  // Per entry: (4 pi / V) exp(-k^2 / 4 alpha^2) / k^2 (0 for k = 0), so E_recip = sum f |S|^2;
+  // S(a, b, +c) and S(a, b, -c) (the latter 0 where -c is not in the half space); the force
+  // coefficients f (Re S+ +- Re S-), f (Im S+ +- Im S-).
   std::vector<double> k_factor_;
-  // Per-particle exp(i k_a r_a) for the integer multiples 0..n_max of 2 pi / L, per axis.
+  std::vector<double> sp_re_, sp_im_, sm_re_, sm_im_;
+  std::vector<double> coef_a_, coef_b_, coef_c_, coef_d_;
+  int num_k_ = 0;  // k-vectors of the half space
+  // Per-particle cos / sin (m 2 pi x_axis / L) for m = 0..n_max (particle index contiguous).
   Eigen::ArrayXXd cos_[3], sin_[3];
-  std::vector<double> s_re_, s_im_;
+  // Per-thread scratch: q exp(i(a kx x + b ky y)) of all particles (structure factors), and the
+  // xy factors and accumulators of one particle block (forces).
+  std::vector<std::vector<double>> scratch_;
 };
 
 }  // namespace granq

@@ -8,8 +8,15 @@
 #include <cmath>
 #include <cstdint>
 #include <numbers>
+#include <stdexcept>
 
+#include "granq/coulomb/avx512_math.h"
 #include "granq/coulomb/parallel_loop.h"
+
+// GCC 12's AVX-512 reductions and roundscale start from _mm512_undefined_pd(), which its own
+// -Wuninitialized then reports when inlined here; the values are never read.
+#pragma GCC diagnostic ignored "-Wuninitialized"
+#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
 
 namespace granq {
 namespace {
@@ -170,6 +177,199 @@ WorkFn SelectWork() {
 
 }  // namespace
 
+// ---- AVX-512 all-pairs kernel (m = 1) ---------------------------------------------------------
+//
+// Box units s = r / L: the nearest image is s - round(s), alpha becomes alpha L and the cutoff
+// r_c / L; forces and energy are scaled by 1 / L^2 and 1 / L at the end. Each pair once (j > i),
+// a register block of kRowBlock rows against 8 columns, columns in L1 tiles; the column
+// reactions go straight into the chunk's buffer.
+namespace {
+namespace all_pairs {
+
+constexpr int kChunks = 16;  // fixed, thread-count independent
+constexpr int kRowBlock = 4;
+constexpr int kTile = 512;
+
+struct Params {
+  double alpha, c, neg_alpha2, rc2;  // box units; c = 2 alpha / sqrt(pi)
+};
+
+GRANQ_AVX512 inline __m512d Set(double v) { return _mm512_set1_pd(v); }
+
+// exp(y), y <= 0: isa_default::ExpNeg with FMA.
+GRANQ_AVX512 inline __m512d ExpNeg512(__m512d y) {
+  constexpr double kLog2e = 1.4426950408889634074;
+  constexpr double kLn2Hi = 6.93147180369123816490e-01;
+  constexpr double kLn2Lo = 1.90821492927058770002e-10;
+  constexpr double kShifter = 6755399441055744.0;
+  y = _mm512_max_pd(y, Set(-708.0));
+  const __m512d shifted = _mm512_fmadd_pd(y, Set(kLog2e), Set(kShifter));
+  const __m512d n = _mm512_sub_pd(shifted, Set(kShifter));
+  const __m512d r = _mm512_fnmadd_pd(n, Set(kLn2Lo), _mm512_fnmadd_pd(n, Set(kLn2Hi), y));
+  __m512d p = Set(1.0 / 479001600.0);
+  p = _mm512_fmadd_pd(p, r, Set(1.0 / 39916800.0));
+  p = _mm512_fmadd_pd(p, r, Set(1.0 / 3628800.0));
+  p = _mm512_fmadd_pd(p, r, Set(1.0 / 362880.0));
+  p = _mm512_fmadd_pd(p, r, Set(1.0 / 40320.0));
+  p = _mm512_fmadd_pd(p, r, Set(1.0 / 5040.0));
+  p = _mm512_fmadd_pd(p, r, Set(1.0 / 720.0));
+  p = _mm512_fmadd_pd(p, r, Set(1.0 / 120.0));
+  p = _mm512_fmadd_pd(p, r, Set(1.0 / 24.0));
+  p = _mm512_fmadd_pd(p, r, Set(1.0 / 6.0));
+  p = _mm512_fmadd_pd(p, r, Set(0.5));
+  p = _mm512_fmadd_pd(p, r, Set(1.0));
+  p = _mm512_fmadd_pd(p, r, Set(1.0));
+  const __m512i bits =
+      _mm512_sub_epi64(_mm512_castpd_si512(shifted), _mm512_castpd_si512(Set(kShifter)));
+  const __m512i scale = _mm512_slli_epi64(_mm512_add_epi64(bits, _mm512_set1_epi64(1023)), 52);
+  return _mm512_mul_pd(p, _mm512_castsi512_pd(scale));
+}
+
+// erfc(x) = exp(-x^2) t P(t), t = 1 / (1 + kErfcP x) (see ewald_detail::Erfc).
+GRANQ_AVX512 inline __m512d Erfc512(__m512d x, __m512d exp_minus_x2) {
+  const __m512d t = _mm512_div_pd(Set(1.0), _mm512_fmadd_pd(Set(kErfcP), x, Set(1.0)));
+  __m512d p = Set(kErfcPoly[0]);
+  for (int d = 1; d <= kErfcDegree; ++d) p = _mm512_fmadd_pd(p, t, Set(kErfcPoly[d]));
+  return _mm512_mul_pd(_mm512_mul_pd(t, p), exp_minus_x2);
+}
+
+using avx512::InverseSqrt;
+using avx512::NearestImage;
+
+// One pair (i, j), scalar (the pairs inside a row block).
+inline double ScalarPair(int i, int j, const double* x, const double* y, const double* z,
+                         const double* q, const Params& p, double* bx, double* by, double* bz) {
+  const double dx = x[i] - x[j] - std::nearbyint(x[i] - x[j]);
+  const double dy = y[i] - y[j] - std::nearbyint(y[i] - y[j]);
+  const double dz = z[i] - z[j] - std::nearbyint(z[i] - z[j]);
+  const double s2 = (dx * dx + dy * dy) + dz * dz;
+  if (!(s2 < p.rc2) || !(s2 > 0.0)) return 0.0;
+  const double s = std::sqrt(s2), inv_s = 1.0 / s;
+  const double g = isa_default::ExpNeg(p.neg_alpha2 * s2);
+  const double qq = q[i] * q[j];
+  const double e = qq * isa_default::ErfcOf(p.alpha * s, g) * inv_s;
+  const double scalar = (e + qq * p.c * g) * (inv_s * inv_s);
+  const double d[3] = {dx, dy, dz};
+  double* b[3] = {bx, by, bz};
+  for (int k = 0; k < 3; ++k) {
+    b[k][i] += scalar * d[k];
+    b[k][j] -= scalar * d[k];
+  }
+  return e;
+}
+
+struct Rows {
+  __m512d x[kRowBlock], y[kRowBlock], z[kRowBlock], q[kRowBlock];
+  __m512d fx[kRowBlock], fy[kRowBlock], fz[kRowBlock];
+};
+
+// Column vector j .. j + 7 (lanes beyond `lanes` unused) against the rows of a block.
+template <bool kMasked>
+GRANQ_AVX512 inline void BlockAgainstVector(int j, __mmask8 lanes, Rows& rows, const double* x,
+                                            const double* y, const double* z, const double* q,
+                                            const Params& p, double* bx, double* by, double* bz,
+                                            __m512d& energy) {
+  const __m512d xj = kMasked ? _mm512_maskz_loadu_pd(lanes, x + j) : _mm512_loadu_pd(x + j);
+  const __m512d yj = kMasked ? _mm512_maskz_loadu_pd(lanes, y + j) : _mm512_loadu_pd(y + j);
+  const __m512d zj = kMasked ? _mm512_maskz_loadu_pd(lanes, z + j) : _mm512_loadu_pd(z + j);
+  const __m512d qj = kMasked ? _mm512_maskz_loadu_pd(lanes, q + j) : _mm512_loadu_pd(q + j);
+  const __m512d rc2 = Set(p.rc2), zero = _mm512_setzero_pd();
+  __m512d gx = zero, gy = zero, gz = zero, e = zero;
+  bool any = false;
+  for (int r = 0; r < kRowBlock; ++r) {
+    const __m512d dx = NearestImage(_mm512_sub_pd(rows.x[r], xj));
+    const __m512d dy = NearestImage(_mm512_sub_pd(rows.y[r], yj));
+    const __m512d dz = NearestImage(_mm512_sub_pd(rows.z[r], zj));
+    const __m512d s2 = _mm512_fmadd_pd(dz, dz, _mm512_fmadd_pd(dy, dy, _mm512_mul_pd(dx, dx)));
+    const __mmask8 in = _mm512_mask_cmp_pd_mask(_mm512_mask_cmp_pd_mask(lanes, s2, rc2, _CMP_LT_OQ),
+                                                s2, zero, _CMP_GT_OQ);
+    if (in == 0) continue;
+    any = true;
+    const __m512d inv_s = InverseSqrt(s2);
+    const __m512d s = _mm512_mul_pd(s2, inv_s);
+    const __m512d g = ExpNeg512(_mm512_mul_pd(Set(p.neg_alpha2), s2));
+    const __m512d qq = _mm512_mul_pd(rows.q[r], qj);
+    // Lanes outside r_c (or unused) are zeroed before they reach any sum.
+    const __m512d pair_e = _mm512_maskz_mul_pd(
+        in, qq, _mm512_mul_pd(Erfc512(_mm512_mul_pd(Set(p.alpha), s), g), inv_s));
+    const __m512d scalar = _mm512_mul_pd(_mm512_fmadd_pd(_mm512_mul_pd(qq, Set(p.c)), g, pair_e),
+                                         _mm512_mul_pd(inv_s, inv_s));
+    const __m512d sc = _mm512_maskz_mov_pd(in, scalar);
+    const __m512d px = _mm512_mul_pd(sc, dx), py = _mm512_mul_pd(sc, dy),
+                  pz = _mm512_mul_pd(sc, dz);
+    rows.fx[r] = _mm512_add_pd(rows.fx[r], px);
+    rows.fy[r] = _mm512_add_pd(rows.fy[r], py);
+    rows.fz[r] = _mm512_add_pd(rows.fz[r], pz);
+    gx = _mm512_add_pd(gx, px);
+    gy = _mm512_add_pd(gy, py);
+    gz = _mm512_add_pd(gz, pz);
+    e = _mm512_add_pd(e, pair_e);
+  }
+  if (!any) return;
+  energy = _mm512_add_pd(energy, e);
+  // Newton's third law: the column particles get minus the sum over the block's rows.
+  _mm512_mask_storeu_pd(bx + j, lanes, _mm512_sub_pd(_mm512_maskz_loadu_pd(lanes, bx + j), gx));
+  _mm512_mask_storeu_pd(by + j, lanes, _mm512_sub_pd(_mm512_maskz_loadu_pd(lanes, by + j), gy));
+  _mm512_mask_storeu_pd(bz + j, lanes, _mm512_sub_pd(_mm512_maskz_loadu_pd(lanes, bz + j), gz));
+}
+
+// Rows [i0, i0 + kRowBlock) against columns [j0, j1), all j > i0 + kRowBlock - 1.
+GRANQ_AVX512 inline __m512d BlockAgainstColumns(int i0, int j0, int j1, const double* x,
+                                                const double* y, const double* z, const double* q,
+                                                const Params& p, double* bx, double* by, double* bz,
+                                                __m512d energy) {
+  Rows rows;
+  for (int r = 0; r < kRowBlock; ++r) {
+    rows.x[r] = Set(x[i0 + r]);
+    rows.y[r] = Set(y[i0 + r]);
+    rows.z[r] = Set(z[i0 + r]);
+    rows.q[r] = Set(q[i0 + r]);
+    rows.fx[r] = rows.fy[r] = rows.fz[r] = _mm512_setzero_pd();
+  }
+  int j = j0;
+  for (; j + 8 <= j1; j += 8)
+    BlockAgainstVector<false>(j, 0xFF, rows, x, y, z, q, p, bx, by, bz, energy);
+  if (j < j1) {
+    const __mmask8 lanes = static_cast<__mmask8>((1u << (j1 - j)) - 1u);
+    BlockAgainstVector<true>(j, lanes, rows, x, y, z, q, p, bx, by, bz, energy);
+  }
+  for (int r = 0; r < kRowBlock; ++r) {
+    bx[i0 + r] += _mm512_reduce_add_pd(rows.fx[r]);
+    by[i0 + r] += _mm512_reduce_add_pd(rows.fy[r]);
+    bz[i0 + r] += _mm512_reduce_add_pd(rows.fz[r]);
+  }
+  return energy;
+}
+
+// Rows [begin, end) (begin a multiple of kRowBlock) against all j > i; returns the pair energy.
+GRANQ_AVX512 double Rows512(int begin, int end, int n, const double* x, const double* y,
+                            const double* z, const double* q, const Params& p, double* bx,
+                            double* by, double* bz) {
+  double energy = 0.0;
+  for (int i0 = begin; i0 < end; i0 += kRowBlock) {
+    const int i1 = std::min(i0 + kRowBlock, n);
+    for (int i = i0; i < i1; ++i)
+      for (int j = i + 1; j < i1; ++j) energy += ScalarPair(i, j, x, y, z, q, p, bx, by, bz);
+  }
+  __m512d energy_lanes = _mm512_setzero_pd();
+  for (int tile = (begin / kTile) * kTile; tile < n; tile += kTile) {
+    const int tile_end = std::min(tile + kTile, n);
+    for (int i0 = begin; i0 + kRowBlock <= end && i0 + kRowBlock < tile_end; i0 += kRowBlock) {
+      const int j0 = std::max(i0 + kRowBlock, tile);
+      energy_lanes = BlockAgainstColumns(i0, j0, tile_end, x, y, z, q, p, bx, by, bz, energy_lanes);
+    }
+  }
+  return energy + _mm512_reduce_add_pd(energy_lanes);
+}
+
+bool CpuHasAvx512() {
+  __builtin_cpu_init();
+  return __builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512dq");
+}
+
+}  // namespace all_pairs
+}  // namespace
+
 namespace ewald_detail {
 double ExpNonPositive(double y) { return isa_default::ExpNeg(y); }
 double Erfc(double x) { return isa_default::ErfcOf(x, isa_default::ExpNeg(-(x * x))); }
@@ -183,8 +383,11 @@ double RealSpaceTailEnergy(double total_charge, double volume, double alpha, dou
 }
 
 EwaldRealSpace::EwaldRealSpace(const PeriodicBox& box, Eigen::Index particles, double alpha,
-                               double cutoff, int threads)
+                               double cutoff, int threads, AllPairsKernel kernel)
     : box_(box), alpha_(alpha), cutoff_(cutoff), threads_(std::max(1, threads)) {
+  if (kernel == AllPairsKernel::kAvx512 && !all_pairs::CpuHasAvx512()) {
+    throw std::runtime_error("Ewald all-pairs AVX-512 kernel requested on a CPU without AVX-512");
+  }
   // Cells of side >= r_c / reach, at least 2 reach + 1 per side (a row of neighbour cells must
   // not reach itself around the box), else all pairs by minimum image. Smaller cells mean fewer
   // candidates per pair but more cells per particle, each with its own list: the largest reach
@@ -227,6 +430,70 @@ EwaldRealSpace::EwaldRealSpace(const PeriodicBox& box, Eigen::Index particles, d
     b.lslot.assign(kBufferSize, 0);
     b.chunk_mask.assign(kBufferSize / kLanes + 1, 0);
   }
+  avx512_all_pairs_ = m_ == 1 && kernel != AllPairsKernel::kPortable && all_pairs::CpuHasAvx512();
+  if (avx512_all_pairs_) {
+    // Row i has N - 1 - i pairs: chunks of about equal pair counts, at multiples of the row block.
+    const int np = static_cast<int>(particles);
+    const double total = 0.5 * np * (np - 1.0);
+    chunk_begin_.assign(all_pairs::kChunks + 1, np);
+    chunk_begin_[0] = 0;
+    int row = 0;
+    double before = 0.0;
+    for (int c = 1; c < all_pairs::kChunks; ++c) {
+      while (row < np && before < total * c / all_pairs::kChunks) {
+        for (int r = row; r < std::min(row + all_pairs::kRowBlock, np); ++r) before += np - 1 - r;
+        row = std::min(row + all_pairs::kRowBlock, np);
+      }
+      chunk_begin_[c] = row;
+    }
+    scaled_.setZero(particles, 3);
+    chunk_force_.setZero(particles, 3 * all_pairs::kChunks);
+    chunk_energy_.assign(all_pairs::kChunks, 0.0);
+  }
+}
+
+double EwaldRealSpace::AllPairsAvx512(const Eigen::ArrayX3d& position, const Eigen::ArrayXd& charge,
+                                      Eigen::ArrayX3d& force, bool tasks) {
+  const int n = static_cast<int>(position.rows());
+  const double length = box_.length;
+  scaled_ = position / length;
+  const double* x = scaled_.col(0).data();
+  const double* y = scaled_.col(1).data();
+  const double* z = scaled_.col(2).data();
+  const double* q = charge.data();
+  const double alpha = alpha_ * length, rc = cutoff_ / length;
+  const all_pairs::Params p{.alpha = alpha,
+                            .c = 2.0 * alpha / std::sqrt(std::numbers::pi),
+                            .neg_alpha2 = -alpha * alpha,
+                            .rc2 = rc * rc};
+  ParallelFor(tasks, threads_, all_pairs::kChunks, Schedule::kDynamic, [&](int c) {
+    double* bx = chunk_force_.col(3 * c).data();
+    double* by = chunk_force_.col(3 * c + 1).data();
+    double* bz = chunk_force_.col(3 * c + 2).data();
+    const int first = chunk_begin_[c];  // chunk c touches rows >= its first row only
+    std::fill(bx + first, bx + n, 0.0);
+    std::fill(by + first, by + n, 0.0);
+    std::fill(bz + first, bz + n, 0.0);
+    chunk_energy_[c] = all_pairs::Rows512(first, chunk_begin_[c + 1], n, x, y, z, q, p, bx, by, bz);
+  });
+  // The chunk buffers in chunk order, per block of rows (bit-identical for any thread count).
+  constexpr int kBlock = 512;
+  const double unit = 1.0 / (length * length);
+  ParallelFor(tasks, threads_, (n + kBlock - 1) / kBlock, Schedule::kStatic, [&](int blk) {
+    const int lo = blk * kBlock, hi = std::min(n, lo + kBlock);
+    for (int d = 0; d < 3; ++d) {
+      alignas(64) double sum[kBlock] = {};
+      for (int c = 0; c < all_pairs::kChunks; ++c) {
+        const double* in = chunk_force_.col(3 * c + d).data();
+        for (int i = std::max(lo, chunk_begin_[c]); i < hi; ++i) sum[i - lo] += in[i];
+      }
+      double* out = &force(0, d);
+      for (int i = lo; i < hi; ++i) out[i] += unit * sum[i - lo];
+    }
+  });
+  double energy = 0.0;
+  for (double e : chunk_energy_) energy += e;
+  return energy / length;
 }
 
 void EwaldRealSpace::Sort(const Eigen::ArrayX3d& position, const Eigen::ArrayXd& charge) {
@@ -257,6 +524,7 @@ void EwaldRealSpace::Sort(const Eigen::ArrayX3d& position, const Eigen::ArrayXd&
 
 double EwaldRealSpace::AddForces(const Eigen::ArrayX3d& position, const Eigen::ArrayXd& charge,
                                  Eigen::ArrayX3d& force, bool tasks) {
+  if (avx512_all_pairs_) return AllPairsAvx512(position, charge, force, tasks);
   const int n = static_cast<int>(position.rows());
   Sort(position, charge);
   static const WorkFn work = SelectWork();

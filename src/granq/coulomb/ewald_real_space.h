@@ -55,8 +55,16 @@ double Erfc(double x);
 
 class EwaldRealSpace {
  public:
+  // The all-pairs case (m = 1): kAvx512, where the CPU has it (kAuto), computes each pair once
+  // in box units with register blocks of rows against 8 columns (like MinimumImageCoulomb), FMA
+  // and a refined reciprocal square root; the pairs are cut into a fixed number of row chunks,
+  // each with its own force buffer, added in chunk order (bit-identical for any thread count).
+  // kPortable is the packed scalar loop of the cell path, every pair from both ends. The two
+  // differ in the last bits only. Asking for kAvx512 without the CPU support throws.
+  enum class AllPairsKernel { kAuto, kAvx512, kPortable };
+
   EwaldRealSpace(const PeriodicBox& box, Eigen::Index particles, double alpha, double cutoff,
-                 int threads);
+                 int threads, AllPairsKernel kernel = AllPairsKernel::kAuto);
 
   // Adds the real-space forces to `force` (N x 3) and returns the real-space energy. With
   // `tasks`, the loops run as OpenMP tasks of the enclosing parallel region (see
@@ -68,6 +76,8 @@ class EwaldRealSpace {
   double cutoff() const { return cutoff_; }
   int cells_per_side() const { return m_; }
   int reach() const { return reach_; }
+  // True if the all-pairs case runs on the AVX-512 kernel.
+  bool avx512_all_pairs() const { return avx512_all_pairs_; }
 
   // Packed candidate pairs of one thread: displacement, r^2 and the partner's charge.
   // Per-thread work arrays: packed pairs (displacement, r^2, partner charge, the pair force on
@@ -83,6 +93,8 @@ class EwaldRealSpace {
 
  private:
   void Sort(const Eigen::ArrayX3d& position, const Eigen::ArrayXd& charge);
+  double AllPairsAvx512(const Eigen::ArrayX3d& position, const Eigen::ArrayXd& charge,
+                        Eigen::ArrayX3d& force, bool tasks);
 
   PeriodicBox box_;
   double alpha_;
@@ -97,6 +109,13 @@ class EwaldRealSpace {
   std::vector<double> gx_, gy_, gz_;       // per slot: pairs handled by the previous slab
   std::vector<double> energy_;             // per slot
   std::vector<PairBuffer> buffers_;        // one per thread
+  // The AVX-512 all-pairs kernel: row chunks [chunk_begin_[c], chunk_begin_[c + 1]), positions
+  // in box units, per-chunk force buffers (N x 3 chunks) and energies.
+  bool avx512_all_pairs_ = false;
+  std::vector<int> chunk_begin_;
+  Eigen::ArrayX3d scaled_;
+  Eigen::ArrayXXd chunk_force_;
+  std::vector<double> chunk_energy_;
 };
 
 }  // namespace granq
