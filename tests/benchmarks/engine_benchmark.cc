@@ -132,7 +132,7 @@ void BM_EwaldForce(benchmark::State& state) {
       state, config, [&](const PeriodicBox& box) { return 1e-4 * scale(box); }, scale);
 }
 BENCHMARK(BM_EwaldForce)
-    ->ArgsProduct({{1000, 8000, 64000}, {2}})
+    ->ArgsProduct({{1000, 8000, 64000}, {1, 2}})
     ->ArgNames({"N", "threads"})
     ->Unit(benchmark::kMillisecond)
     ->UseRealTime();

@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <numbers>
 
 #include "granq/error.h"
@@ -22,36 +23,83 @@ double EwaldReciprocalError(double sum_q2, Eigen::Index n, double length, double
          std::sqrt(std::numbers::pi * n_max * static_cast<double>(n)) * std::exp(-x * x);
 }
 
+namespace {
+
+// Cost model of one force evaluation (single thread, ns), fitted once to the benchmarks on an
+// AMD Zen 5 (BM_EwaldDensity, BM_ErfcSum): constants, never clock reads, so that the tuned
+// parameters are reproducible. All pairs by minimum image (fewer than 3 cells of side r_c per
+// side, EwaldRealSpace's m = 1) cost per candidate pair N (N - 1) / 2; the cell path per pair
+// within r_c; the reciprocal sum per half-space k-vector and particle (both passes).
+constexpr double kAllPairsCost = 2.0;
+constexpr double kCellPairCost = 8.0;
+constexpr double kReciprocalCost = 0.5;
+
+// Number of k-vectors with |n| <= n_max in the half space, for n_max = 0, 1, ...
+class HalfSpaceCount {
+ public:
+  double operator()(int n_max) {
+    while (static_cast<int>(count_.size()) <= n_max) {
+      const long m = static_cast<long>(count_.size());
+      long total = 0;  // integer points with |n| <= m
+      for (long a = -m; a <= m; ++a) {
+        for (long b = -m; b <= m; ++b) {
+          const long rest = m * m - a * a - b * b;
+          if (rest >= 0) total += 2 * static_cast<long>(std::sqrt(rest + 0.5)) + 1;
+        }
+      }
+      count_.push_back(0.5 * static_cast<double>(total - 1));
+    }
+    return count_[n_max];
+  }
+
+ private:
+  std::vector<double> count_;
+};
+
+}  // namespace
+
 EwaldParameters TuneEwald(double sum_q2, Eigen::Index n, double length, double absolute_error) {
   const double volume = length * length * length;
-  const double target = absolute_error / std::numbers::sqrt2;  // half the variance each
-  EwaldParameters p;
-  // Real-space cutoff for a given alpha (fixed point: r_c also appears under the root).
-  auto cutoff_for = [&](double alpha) {
-    double rc = 0.5 * length;
-    for (int it = 0; it < 50; ++it) {
-      const double arg = 2.0 * sum_q2 / (target * std::sqrt(static_cast<double>(n) * rc * volume));
-      rc = arg > 1.0 ? std::sqrt(std::log(arg)) / alpha : 1.0 / alpha;
-    }
-    return rc;
+  const double particles = static_cast<double>(n);
+  const double density = particles / volume;
+  HalfSpaceCount half_space;
+  // Smallest alpha whose real-space estimate at r_c is below `target` (alpha r_c >= 1).
+  auto alpha_for = [&](double rc, double target) {
+    const double arg = 2.0 * sum_q2 / (target * std::sqrt(particles * rc * volume));
+    return (arg > std::numbers::e ? std::sqrt(std::log(arg)) : 1.0) / rc;
   };
-  p.alpha = std::sqrt(std::numbers::pi) * std::pow(static_cast<double>(n), 1.0 / 6.0) / length;
-  p.cutoff = cutoff_for(p.alpha);
-  if (p.cutoff > 0.5 * length) {
-    // The whole minimum-image cell is in real space: raise alpha until its error is met there.
-    p.cutoff = 0.5 * length;
-    double lo = p.alpha, hi = 100.0 * p.alpha;
-    for (int it = 0; it < 200; ++it) {
-      const double mid = 0.5 * (lo + hi);
-      (EwaldRealSpaceError(sum_q2, n, volume, mid, p.cutoff) > target ? lo : hi) = mid;
+  auto n_max_for = [&](double alpha, double target) {
+    int n_max = 1;
+    while (EwaldReciprocalError(sum_q2, n, length, alpha, n_max) > target && n_max < 512) ++n_max;
+    return n_max;
+  };
+  auto real_cost = [&](double rc) {
+    if (std::floor(length / rc) < 3) return kAllPairsCost * 0.5 * particles * (particles - 1.0);
+    return kCellPairCost * particles * 2.0 / 3.0 * std::numbers::pi * density * rc * rc * rc;
+  };
+  // Scan the split of the error budget between the two sums (their variances add) and r_c from
+  // L/2 down to a quarter of the mean spacing; keep the cheapest by the cost model.
+  EwaldParameters best;
+  double best_cost = std::numeric_limits<double>::infinity();
+  const double rc_min = 0.25 * std::cbrt(1.0 / density);
+  constexpr int kSplits = 19, kCutoffs = 120;
+  for (int si = 1; si <= kSplits; ++si) {
+    const double real_share = si / (kSplits + 1.0);
+    const double real_target = absolute_error * std::sqrt(real_share);
+    const double recip_target = absolute_error * std::sqrt(1.0 - real_share);
+    for (int ci = 0; ci < kCutoffs; ++ci) {
+      const double rc = 0.5 * length * std::pow(rc_min / (0.5 * length), ci / (kCutoffs - 1.0));
+      if (rc > 0.5 * length || (ci > 0 && rc < rc_min)) break;
+      const double alpha = alpha_for(rc, real_target);
+      const int n_max = n_max_for(alpha, recip_target);
+      const double cost = real_cost(rc) + kReciprocalCost * half_space(n_max) * particles;
+      if (cost < best_cost) {
+        best_cost = cost;
+        best = {alpha, rc, n_max};
+      }
     }
-    p.alpha = hi;
   }
-  p.n_max = 1;
-  while (EwaldReciprocalError(sum_q2, n, length, p.alpha, p.n_max) > target && p.n_max < 512) {
-    ++p.n_max;
-  }
-  return p;
+  return best;
 }
 
 namespace {

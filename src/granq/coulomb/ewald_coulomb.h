@@ -39,8 +39,10 @@ double EwaldRealSpaceError(double sum_q2, Eigen::Index n, double volume, double 
                            double cutoff);
 double EwaldReciprocalError(double sum_q2, Eigen::Index n, double length, double alpha, int n_max);
 
-// Parameters whose estimated RMS force error is below `absolute_error`, balancing the O(N^2 ..)
-// costs: alpha near the optimum sqrt(pi) (N / V^2)^(1/6) (Fincham 1994), r_c <= L/2.
+// Parameters whose estimated RMS force error (the two estimates added in quadrature) is below
+// `absolute_error`, at the least cost by a fixed cost model (ewald_coulomb.cc: all pairs, cell
+// pairs within r_c, k-vectors x particles), scanning the split of the error between the two
+// sums and r_c <= L/2; alpha is the smallest that meets the real-space share at r_c.
 EwaldParameters TuneEwald(double sum_q2, Eigen::Index n, double length, double absolute_error);
 
 class EwaldCoulomb final : public CoulombSolver {

@@ -206,30 +206,53 @@ GRANQ_AVX512 inline __m512d ExpNeg512(__m512d y) {
   const __m512d shifted = _mm512_fmadd_pd(y, Set(kLog2e), Set(kShifter));
   const __m512d n = _mm512_sub_pd(shifted, Set(kShifter));
   const __m512d r = _mm512_fnmadd_pd(n, Set(kLn2Lo), _mm512_fnmadd_pd(n, Set(kLn2Hi), y));
-  __m512d p = Set(1.0 / 479001600.0);
-  p = _mm512_fmadd_pd(p, r, Set(1.0 / 39916800.0));
-  p = _mm512_fmadd_pd(p, r, Set(1.0 / 3628800.0));
-  p = _mm512_fmadd_pd(p, r, Set(1.0 / 362880.0));
-  p = _mm512_fmadd_pd(p, r, Set(1.0 / 40320.0));
-  p = _mm512_fmadd_pd(p, r, Set(1.0 / 5040.0));
-  p = _mm512_fmadd_pd(p, r, Set(1.0 / 720.0));
-  p = _mm512_fmadd_pd(p, r, Set(1.0 / 120.0));
-  p = _mm512_fmadd_pd(p, r, Set(1.0 / 24.0));
-  p = _mm512_fmadd_pd(p, r, Set(1.0 / 6.0));
-  p = _mm512_fmadd_pd(p, r, Set(0.5));
-  p = _mm512_fmadd_pd(p, r, Set(1.0));
-  p = _mm512_fmadd_pd(p, r, Set(1.0));
+  // The Taylor polynomial to r^12 as lo(r) + r^7 hi(r): two short chains instead of one long.
+  const __m512d r2 = _mm512_mul_pd(r, r);
+  const __m512d r7 = _mm512_mul_pd(_mm512_mul_pd(r2, r2), _mm512_mul_pd(r2, r));
+  __m512d hi = Set(1.0 / 479001600.0);
+  hi = _mm512_fmadd_pd(hi, r, Set(1.0 / 39916800.0));
+  hi = _mm512_fmadd_pd(hi, r, Set(1.0 / 3628800.0));
+  hi = _mm512_fmadd_pd(hi, r, Set(1.0 / 362880.0));
+  hi = _mm512_fmadd_pd(hi, r, Set(1.0 / 40320.0));
+  hi = _mm512_fmadd_pd(hi, r, Set(1.0 / 5040.0));
+  __m512d lo = Set(1.0 / 720.0);
+  lo = _mm512_fmadd_pd(lo, r, Set(1.0 / 120.0));
+  lo = _mm512_fmadd_pd(lo, r, Set(1.0 / 24.0));
+  lo = _mm512_fmadd_pd(lo, r, Set(1.0 / 6.0));
+  lo = _mm512_fmadd_pd(lo, r, Set(0.5));
+  lo = _mm512_fmadd_pd(lo, r, Set(1.0));
+  lo = _mm512_fmadd_pd(lo, r, Set(1.0));
+  const __m512d p = _mm512_fmadd_pd(hi, r7, lo);
   const __m512i bits =
       _mm512_sub_epi64(_mm512_castpd_si512(shifted), _mm512_castpd_si512(Set(kShifter)));
   const __m512i scale = _mm512_slli_epi64(_mm512_add_epi64(bits, _mm512_set1_epi64(1023)), 52);
   return _mm512_mul_pd(p, _mm512_castsi512_pd(scale));
 }
 
-// erfc(x) = exp(-x^2) t P(t), t = 1 / (1 + kErfcP x) (see ewald_detail::Erfc).
+// Horner's rule for the coefficients kErfcPoly[kFirst..kLast] (highest power first), unrolled.
+template <int kFirst, int kLast>
+GRANQ_AVX512 inline __m512d Horner512(__m512d t) {
+  if constexpr (kFirst == kLast) {
+    return Set(kErfcPoly[kFirst]);
+  } else {
+    return _mm512_fmadd_pd(Horner512<kFirst, kLast - 1>(t), t, Set(kErfcPoly[kLast]));
+  }
+}
+
+// erfc(x) = exp(-x^2) t P(t), t = 1 / (1 + kErfcP x) (see ewald_detail::Erfc), P(t) as
+// hi(t) t^10 + lo(t) (two chains of 9 and 10 FMAs).
 GRANQ_AVX512 inline __m512d Erfc512(__m512d x, __m512d exp_minus_x2) {
-  const __m512d t = _mm512_div_pd(Set(1.0), _mm512_fmadd_pd(Set(kErfcP), x, Set(1.0)));
-  __m512d p = Set(kErfcPoly[0]);
-  for (int d = 1; d <= kErfcDegree; ++d) p = _mm512_fmadd_pd(p, t, Set(kErfcPoly[d]));
+  // t = 1 / d, d in [1, ~10]: vrcp14pd (relative error < 2^-14) and two Newton steps
+  // (error ~2^-56, i.e. within an ulp or two), pipelined FMAs instead of a division.
+  const __m512d d = _mm512_fmadd_pd(Set(kErfcP), x, Set(1.0));
+  __m512d t = _mm512_rcp14_pd(d);
+  t = _mm512_fmadd_pd(t, _mm512_fnmadd_pd(d, t, Set(1.0)), t);
+  t = _mm512_fmadd_pd(t, _mm512_fnmadd_pd(d, t, Set(1.0)), t);
+  const __m512d t2 = _mm512_mul_pd(t, t);
+  const __m512d t4 = _mm512_mul_pd(t2, t2);
+  const __m512d t10 = _mm512_mul_pd(_mm512_mul_pd(t4, t4), t2);
+  static_assert(kErfcDegree == 18);
+  const __m512d p = _mm512_fmadd_pd(Horner512<0, 8>(t), t10, Horner512<9, 18>(t));
   return _mm512_mul_pd(_mm512_mul_pd(t, p), exp_minus_x2);
 }
 
@@ -275,16 +298,25 @@ GRANQ_AVX512 inline void BlockAgainstVector(int j, __mmask8 lanes, Rows& rows, c
   const __m512d qj = kMasked ? _mm512_maskz_loadu_pd(lanes, q + j) : _mm512_loadu_pd(q + j);
   const __m512d rc2 = Set(p.rc2), zero = _mm512_setzero_pd();
   __m512d gx = zero, gy = zero, gz = zero, e = zero;
-  bool any = false;
+  __m512d dxs[kRowBlock], dys[kRowBlock], dzs[kRowBlock], s2s[kRowBlock];
+  __mmask8 ins[kRowBlock];
+  unsigned any = 0;
+#pragma GCC unroll 4
   for (int r = 0; r < kRowBlock; ++r) {
-    const __m512d dx = NearestImage(_mm512_sub_pd(rows.x[r], xj));
-    const __m512d dy = NearestImage(_mm512_sub_pd(rows.y[r], yj));
-    const __m512d dz = NearestImage(_mm512_sub_pd(rows.z[r], zj));
-    const __m512d s2 = _mm512_fmadd_pd(dz, dz, _mm512_fmadd_pd(dy, dy, _mm512_mul_pd(dx, dx)));
-    const __mmask8 in = _mm512_mask_cmp_pd_mask(_mm512_mask_cmp_pd_mask(lanes, s2, rc2, _CMP_LT_OQ),
-                                                s2, zero, _CMP_GT_OQ);
-    if (in == 0) continue;
-    any = true;
+    dxs[r] = NearestImage(_mm512_sub_pd(rows.x[r], xj));
+    dys[r] = NearestImage(_mm512_sub_pd(rows.y[r], yj));
+    dzs[r] = NearestImage(_mm512_sub_pd(rows.z[r], zj));
+    s2s[r] = _mm512_fmadd_pd(dzs[r], dzs[r],
+                             _mm512_fmadd_pd(dys[r], dys[r], _mm512_mul_pd(dxs[r], dxs[r])));
+    ins[r] = _mm512_mask_cmp_pd_mask(_mm512_mask_cmp_pd_mask(lanes, s2s[r], rc2, _CMP_LT_OQ),
+                                     s2s[r], zero, _CMP_GT_OQ);
+    any |= ins[r];
+  }
+  if (any == 0) return;  // the whole block outside r_c
+#pragma GCC unroll 4
+  for (int r = 0; r < kRowBlock; ++r) {
+    const __m512d dx = dxs[r], dy = dys[r], dz = dzs[r], s2 = s2s[r];
+    const __mmask8 in = ins[r];
     const __m512d inv_s = InverseSqrt(s2);
     const __m512d s = _mm512_mul_pd(s2, inv_s);
     const __m512d g = ExpNeg512(_mm512_mul_pd(Set(p.neg_alpha2), s2));
@@ -305,7 +337,6 @@ GRANQ_AVX512 inline void BlockAgainstVector(int j, __mmask8 lanes, Rows& rows, c
     gz = _mm512_add_pd(gz, pz);
     e = _mm512_add_pd(e, pair_e);
   }
-  if (!any) return;
   energy = _mm512_add_pd(energy, e);
   // Newton's third law: the column particles get minus the sum over the block's rows.
   _mm512_mask_storeu_pd(bx + j, lanes, _mm512_sub_pd(_mm512_maskz_loadu_pd(lanes, bx + j), gx));
