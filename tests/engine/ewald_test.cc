@@ -194,6 +194,188 @@ TEST(EwaldCoulomb, BitIdenticalForAnyThreadCount) {
   }
 }
 
+// The equal-charge gas of the LAMMPS comparison: number density 0.1 (L = 21.54 for N = 1000),
+// hard spheres of diameter 1.
+Eigen::ArrayX3d DensityGas(int n, uint64_t seed, double* length) {
+  SimulationConfig config;
+  config.particles = n;
+  config.packing_fraction = 0.1 * std::numbers::pi / 6.0;
+  config.diameter = 1.0;
+  config.seed = seed;
+  *length = BoxLength(config);
+  return PlaceSpheres(config, PeriodicBox{*length});
+}
+
+// The real-space pair sum by minimum image with libm's erfc (forces added to *force).
+double DirectPairSum(const Eigen::ArrayX3d& r, const Eigen::ArrayXd& q, const PeriodicBox& box,
+                     double alpha, double cutoff, Eigen::ArrayX3d* force) {
+  double energy = 0.0;
+  for (int i = 0; i < q.size(); ++i) {
+    for (int j = i + 1; j < q.size(); ++j) {
+      double d[3], r2 = 0.0;
+      for (int k = 0; k < 3; ++k) {
+        d[k] = box.MinimumImage(r(i, k) - r(j, k));
+        r2 += d[k] * d[k];
+      }
+      if (r2 >= cutoff * cutoff) continue;
+      const double rr = std::sqrt(r2), qq = q[i] * q[j];
+      const double e = qq * std::erfc(alpha * rr) / rr;
+      const double s =
+          (e + qq * 2.0 * alpha / std::sqrt(std::numbers::pi) * std::exp(-alpha * alpha * r2)) / r2;
+      energy += e;
+      for (int k = 0; k < 3; ++k) {
+        (*force)(i, k) += s * d[k];
+        (*force)(j, k) -= s * d[k];
+      }
+    }
+  }
+  return energy;
+}
+
+// The whole Ewald sum written out plainly: pairs by minimum image with libm's erfc, every
+// half-space k-vector with libm's cos and sin, self, background and tail terms.
+double ScalarEwald(const Eigen::ArrayX3d& r, const Eigen::ArrayXd& q, double length,
+                   const EwaldParameters& p, Eigen::ArrayX3d* force) {
+  const int n = static_cast<int>(q.size());
+  const PeriodicBox box{length};
+  const double volume = box.Volume(), alpha = p.alpha, pi = std::numbers::pi;
+  force->setZero(n, 3);
+  double energy = DirectPairSum(r, q, box, alpha, p.cutoff, force);
+  const int m = p.n_max;
+  const double k1 = 2.0 * pi / length;
+  for (int a = 0; a <= m; ++a) {
+    for (int b = -m; b <= m; ++b) {
+      for (int c = -m; c <= m; ++c) {
+        if (a * a + b * b + c * c > m * m || (a == 0 && (b < 0 || (b == 0 && c <= 0)))) continue;
+        const double kv[3] = {k1 * a, k1 * b, k1 * c};
+        const double k2 = kv[0] * kv[0] + kv[1] * kv[1] + kv[2] * kv[2];
+        const double f = 4.0 * pi / volume * std::exp(-k2 / (4.0 * alpha * alpha)) / k2;
+        double re = 0.0, im = 0.0;
+        for (int j = 0; j < n; ++j) {
+          const double phase = kv[0] * r(j, 0) + kv[1] * r(j, 1) + kv[2] * r(j, 2);
+          re += q[j] * std::cos(phase);
+          im += q[j] * std::sin(phase);
+        }
+        energy += f * (re * re + im * im);
+        for (int i = 0; i < n; ++i) {
+          const double phase = kv[0] * r(i, 0) + kv[1] * r(i, 1) + kv[2] * r(i, 2);
+          const double g = 2.0 * f * q[i] * (std::sin(phase) * re - std::cos(phase) * im);
+          for (int k = 0; k < 3; ++k) (*force)(i, k) += g * kv[k];
+        }
+      }
+    }
+  }
+  const double total = q.sum();
+  return energy - alpha / std::sqrt(pi) * q.square().sum() -
+         pi * total * total / (2.0 * volume * alpha * alpha) +
+         RealSpaceTailEnergy(total, volume, alpha, p.cutoff);
+}
+
+// The vectorised reciprocal sum (xy factors per (n_x, n_y), +-n_z pairs, per-axis recurrences)
+// and both real-space paths against the plain sum. Unequal charges (non-neutral), so that the
+// structure factors are not symmetric. The recurrences and the polynomial erfc differ from libm
+// by ~1e-15 and ~1e-13 relative per term: 1e-11 of the RMS force and 1e-12 of the energy.
+TEST(EwaldCoulomb, MatchesPlainScalarSum) {
+  double length;
+  const auto r = DensityGas(400, 11, &length);
+  Eigen::ArrayXd q(400);
+  for (int i = 0; i < 400; ++i) q[i] = i % 3 == 0 ? -1.0 : 0.6 + 0.001 * i;
+  // r_c = L/2: all pairs; r_c = L/4: cells.
+  for (const EwaldParameters p : {EwaldParameters{6.0 / length, 0.5 * length, 9},
+                                  EwaldParameters{12.0 / length, 0.25 * length, 11}}) {
+    Eigen::ArrayX3d expected, f;
+    const double expected_energy = ScalarEwald(r, q, length, p, &expected);
+    const double energy = EwaldCoulomb(PeriodicBox{length}, q, p, 2).ComputeForces(r, f);
+    const double error = (f - expected).abs().maxCoeff() / Rms(expected);
+    std::printf("r_c/L %.2f: max force error %.2g of the RMS force, energy %.2g\n",
+                p.cutoff / length, error, std::abs(energy / expected_energy - 1.0));
+    EXPECT_LT(error, 1e-11) << p.cutoff;
+    EXPECT_NEAR(energy, expected_energy, 1e-12 * std::abs(expected_energy)) << p.cutoff;
+  }
+}
+
+// The AVX-512 all-pairs kernel (each pair once, FMA, refined reciprocal square root) against the
+// portable one (every pair from both ends) and itself on 1, 2, 3 and 8 threads, at the LAMMPS
+// comparison's density with r_c = L/2.
+TEST(EwaldRealSpace, AllPairsKernelsAgreeAndAreThreadCountIndependent) {
+  if (!MinimumImageCoulomb::CpuHasAvx512()) GTEST_SKIP() << "no AVX-512 on this CPU";
+  double length;
+  const auto r = DensityGas(1000, 5, &length);
+  Eigen::ArrayXd q = Eigen::ArrayXd::Ones(1000);
+  q.head(100) = -0.5;
+  const PeriodicBox box{length};
+  const double alpha = 6.5 / length, cutoff = 0.5 * length;
+  using Kernel = EwaldRealSpace::AllPairsKernel;
+  EwaldRealSpace portable(box, 1000, alpha, cutoff, 2, Kernel::kPortable);
+  ASSERT_FALSE(portable.avx512_all_pairs());
+  Eigen::ArrayX3d expected = Eigen::ArrayX3d::Zero(1000, 3);
+  const double expected_energy = portable.AddForces(r, q, expected);
+  Eigen::ArrayX3d first;
+  double first_energy = 0.0;
+  for (int threads : {1, 2, 3, 8}) {
+    EwaldRealSpace fast(box, 1000, alpha, cutoff, threads, Kernel::kAvx512);
+    ASSERT_TRUE(fast.avx512_all_pairs());
+    Eigen::ArrayX3d f = Eigen::ArrayX3d::Zero(1000, 3);
+    const double energy = fast.AddForces(r, q, f);
+    if (threads == 1) {
+      first = f;
+      first_energy = energy;
+      const double error = (f - expected).abs().maxCoeff() / Rms(expected);
+      std::printf(
+          "AVX-512 vs portable: max force difference %.2g of the RMS force, energy %.17g vs "
+          "%.17g\n",
+          error, energy, expected_energy);
+      EXPECT_LT(error, 1e-12);
+      EXPECT_NEAR(energy, expected_energy, 1e-12 * std::abs(expected_energy));
+    }
+    EXPECT_EQ(energy, first_energy) << threads;
+    EXPECT_TRUE((f == first).all()) << threads;
+  }
+}
+
+// N = 1000 at number density 0.1, absolute RMS force error 1e-5 (the LAMMPS setting): tuned
+// parameters on 1, 2, 3 and 8 threads give the same bits.
+TEST(EwaldCoulomb, BitIdenticalForAnyThreadCountAtTheBenchmarkDensity) {
+  double length;
+  const auto r = DensityGas(1000, 1, &length);
+  const Eigen::ArrayXd q = Eigen::ArrayXd::Ones(1000);
+  Eigen::ArrayX3d reference;
+  const double e1 = EwaldCoulomb(PeriodicBox{length}, q, 1e-5, 1.0, 1).ComputeForces(r, reference);
+  for (int threads : {2, 3, 8}) {
+    Eigen::ArrayX3d f;
+    EXPECT_EQ(EwaldCoulomb(PeriodicBox{length}, q, 1e-5, 1.0, threads).ComputeForces(r, f), e1);
+    EXPECT_TRUE((f == reference).all()) << threads;
+  }
+}
+
+// The measured absolute RMS force error at the requested 1e-5 (LAMMPS's convention, units q^2 /
+// length^2), N = 1000 at number density 0.1, against fixed converged parameters: alpha r_c = 6
+// at r_c = L/2 (erfc(6) ~ 2e-17) and n_max with a reciprocal estimate below 1e-12.
+TEST(EwaldCoulomb, MeasuredAbsoluteErrorAtTheBenchmarkDensity) {
+  double length;
+  const auto r = DensityGas(1000, 2, &length);
+  const Eigen::ArrayXd q = Eigen::ArrayXd::Ones(1000);
+  EwaldParameters converged{12.0 / length, 0.5 * length, 1};
+  while (EwaldReciprocalError(1000.0, 1000, length, converged.alpha, converged.n_max) > 1e-12) {
+    ++converged.n_max;
+  }
+  Eigen::ArrayX3d f_ref, f;
+  const double e_ref = EwaldCoulomb(PeriodicBox{length}, q, converged, 2).ComputeForces(r, f_ref);
+  for (double requested : {1e-4, 1e-5}) {
+    EwaldCoulomb ewald(PeriodicBox{length}, q, requested, 1.0, 2);
+    const double e = ewald.ComputeForces(r, f);
+    const double measured = Rms(f - f_ref);
+    const auto p = ewald.Parameters();
+    std::printf(
+        "n = 0.1, N = 1000, requested %.0e: measured %.3e (estimate %.3e; alpha %.4f, r_c %.3f, "
+        "n_max %d; reference n_max %d); energy error %.2e\n",
+        requested, measured, p.estimated_error, p.splitting, p.real_cutoff, p.k_cutoff,
+        converged.n_max, std::abs(e - e_ref) / std::abs(e_ref));
+    EXPECT_LE(measured, 1.5 * requested);
+    EXPECT_LE(p.estimated_error, requested * (1 + 1e-12));
+  }
+}
+
 // Minimum image (seed eq. 3.8) against the Ewald sum of the One Component Plasma: the seed
 // (sec. 3.2.2, after Brush, Sahlin & Teller) uses it only for Gamma < 10, where the two agree
 // on the energy; in a Coulomb crystal (Gamma >> 10) the cube truncation gets the forces wrong.
@@ -235,27 +417,7 @@ TEST(EwaldRealSpace, MatchesDirectPairSum) {
     const PeriodicBox box{c.length};
     const double alpha = 3.0 / c.cutoff;
     Eigen::ArrayX3d expected = Eigen::ArrayX3d::Zero(n, 3);
-    double expected_energy = 0.0;
-    for (int i = 0; i < n; ++i) {
-      for (int j = i + 1; j < n; ++j) {
-        double d[3], r2 = 0.0;
-        for (int k = 0; k < 3; ++k) {
-          d[k] = box.MinimumImage(r(i, k) - r(j, k));
-          r2 += d[k] * d[k];
-        }
-        if (r2 >= c.cutoff * c.cutoff) continue;
-        const double rr = std::sqrt(r2), qq = q[i] * q[j];
-        const double e = qq * std::erfc(alpha * rr) / rr;
-        const double s =
-            (e + qq * 2.0 * alpha / std::sqrt(std::numbers::pi) * std::exp(-alpha * alpha * r2)) /
-            r2;
-        expected_energy += e;
-        for (int k = 0; k < 3; ++k) {
-          expected(i, k) += s * d[k];
-          expected(j, k) -= s * d[k];
-        }
-      }
-    }
+    const double expected_energy = DirectPairSum(r, q, box, alpha, c.cutoff, &expected);
     EwaldRealSpace one(box, n, alpha, c.cutoff, 1), three(box, n, alpha, c.cutoff, 3);
     Eigen::ArrayX3d f1 = Eigen::ArrayX3d::Zero(n, 3), f3 = Eigen::ArrayX3d::Zero(n, 3);
     const double e1 = one.AddForces(r, q, f1), e3 = three.AddForces(r, q, f3);
