@@ -34,10 +34,13 @@ constexpr double kAllPairsCost = 2.0;
 constexpr double kCellPairCost = 8.0;
 constexpr double kReciprocalCost = 0.5;
 
-// Number of k-vectors with |n| <= n_max in the half space, for n_max = 0, 1, ...
+// Number of k-vectors with |n| <= n_max in the half space, for n_max = 0, 1, ...: counted up to
+// kCounted, beyond as the half-sphere volume (2 pi / 3) n_max^3 (relative error ~1 / n_max).
 class HalfSpaceCount {
  public:
+  static constexpr int kCounted = 48;
   double operator()(int n_max) {
+    if (n_max > kCounted) return 2.0 / 3.0 * std::numbers::pi * std::pow(n_max, 3);
     while (static_cast<int>(count_.size()) <= n_max) {
       const long m = static_cast<long>(count_.size());
       long total = 0;  // integer points with |n| <= m
@@ -106,6 +109,7 @@ namespace {
 
 // Particles per block of the force pass (its xy factors and accumulators stay in L1).
 constexpr Eigen::Index kForceBlock = 256;
+constexpr Eigen::Index kMaxSfBlocks = 32;
 // Partial-sum lanes of the structure factors: fixed, whatever the vector width.
 constexpr int kLanes = 8;
 
@@ -175,20 +179,20 @@ inline double LaneSum(const double* v) {
   return ((v[0] + v[1]) + (v[2] + v[3])) + ((v[4] + v[5]) + (v[6] + v[7]));
 }
 
-// S(a, b, +-c) for c = 0..c_max from the group's xy factors (xr, xi, charges included) and the
-// z tables (leading dimension n): with A = sum xr cz, B = sum xi sz, C = sum xr sz,
-// D = sum xi cz, S(+c) = (A - B, C + D) and S(-c) = (A + B, D - C). Particle j goes to lane
-// j mod 8; the lanes are added in a fixed tree.
-GRANQ_CLONES void StructureFactors(Eigen::Index n, int c_max, const double* __restrict xr,
-                                   const double* __restrict xi, const double* cz_table,
-                                   const double* sz_table, double* p_re, double* p_im, double* m_re,
-                                   double* m_im) {
+// The sums A = sum xr cz, B = sum xi sz, C = sum xr sz, D = sum xi cz over `len` particles of
+// a block, for c = 0..c_max (z tables of leading dimension ld, from the block's first row), into
+// out[4 c .. 4 c + 3]; xr, xi are the group's xy factors (charges included). Then
+// S(+c) = (A - B, C + D) and S(-c) = (A + B, D - C). Particle j of the block goes to lane j mod 8;
+// the lanes are added in a fixed tree.
+GRANQ_CLONES void StructureFactorSums(Eigen::Index len, int c_max, const double* __restrict xr,
+                                      const double* __restrict xi, const double* cz_table,
+                                      const double* sz_table, Eigen::Index ld, double* out) {
   for (int c = 0; c <= c_max; ++c) {
-    const double* __restrict cz = cz_table + c * n;
-    const double* __restrict sz = sz_table + c * n;
+    const double* __restrict cz = cz_table + c * ld;
+    const double* __restrict sz = sz_table + c * ld;
     alignas(64) double sa[kLanes] = {}, sb[kLanes] = {}, sc[kLanes] = {}, sd[kLanes] = {};
     Eigen::Index j = 0;
-    for (; j + kLanes <= n; j += kLanes) {
+    for (; j + kLanes <= len; j += kLanes) {
 #pragma omp simd
       for (int l = 0; l < kLanes; ++l) {
         sa[l] += xr[j + l] * cz[j + l];
@@ -197,17 +201,16 @@ GRANQ_CLONES void StructureFactors(Eigen::Index n, int c_max, const double* __re
         sd[l] += xi[j + l] * cz[j + l];
       }
     }
-    for (int l = 0; j < n; ++j, ++l) {
+    for (int l = 0; j < len; ++j, ++l) {
       sa[l] += xr[j] * cz[j];
       sb[l] += xi[j] * sz[j];
       sc[l] += xr[j] * sz[j];
       sd[l] += xi[j] * cz[j];
     }
-    const double a = LaneSum(sa), b = LaneSum(sb), cc = LaneSum(sc), d = LaneSum(sd);
-    p_re[c] = a - b;
-    p_im[c] = cc + d;
-    m_re[c] = a + b;
-    m_im[c] = d - cc;
+    out[4 * c] = LaneSum(sa);
+    out[4 * c + 1] = LaneSum(sb);
+    out[4 * c + 2] = LaneSum(sc);
+    out[4 * c + 3] = LaneSum(sd);
   }
 }
 
@@ -293,10 +296,16 @@ void EwaldCoulomb::Configure(const EwaldParameters& parameters) {
     cos_[axis].resize(n, nm + 1);
     sin_[axis].resize(n, nm + 1);
   }
-  for (auto* v : {&sp_re_, &sp_im_, &sm_re_, &sm_im_, &coef_a_, &coef_b_, &coef_c_, &coef_d_}) {
+  for (auto* v : {&energy_term_, &coef_a_, &coef_b_, &coef_c_, &coef_d_}) {
     v->assign(k_factor_.size(), 0.0);
   }
-  scratch_.assign(threads_, std::vector<double>(std::max<Eigen::Index>(2 * n, 6 * kForceBlock)));
+  // Structure-factor blocks: kForceBlock particles, or more so that there are at most
+  // kMaxSfBlocks (their shares take 4 doubles per block and entry); multiples of 8.
+  sf_block_ =
+      std::max<Eigen::Index>(kForceBlock, ((n + kMaxSfBlocks - 1) / kMaxSfBlocks + 7) / 8 * 8);
+  const Eigen::Index sf_blocks = (n + sf_block_ - 1) / sf_block_;
+  sf_partial_.assign(4 * sf_blocks * k_factor_.size(), 0.0);
+  scratch_.assign(threads_, std::vector<double>(std::max(2 * sf_block_, 6 * kForceBlock)));
 }
 
 double EwaldCoulomb::ComputeForces(const Eigen::ArrayX3d& position, Eigen::ArrayX3d& force) {
@@ -310,51 +319,57 @@ double EwaldCoulomb::ComputeForces(const Eigen::ArrayX3d& position, Eigen::Array
   const Eigen::Index blocks = (n + kForceBlock - 1) / kForceBlock;
   const int num_groups = static_cast<int>(groups_.size());
   const double* q = charge_.data();
+  const size_t entries = k_factor_.size();
+  const int sf_blocks = static_cast<int>((n + sf_block_ - 1) / sf_block_);
   double recip_energy = 0.0;
 #pragma omp parallel num_threads(threads_)
   {
-    // cos / sin (m k1 x) for m = 0..n_max, per particle block.
-#pragma omp for schedule(static)
-    for (Eigen::Index blk = 0; blk < blocks; ++blk) {
-      const Eigen::Index i0 = blk * kForceBlock, i1 = std::min(n, i0 + kForceBlock);
+    // Per block of particles (fixed boundaries): cos / sin (m k1 x) for m = 0..n_max, then
+    // the block's share of every structure factor.
+    double* xy = scratch_[omp_get_thread_num()].data();
+#pragma omp for schedule(dynamic, 1)
+    for (int blk = 0; blk < sf_blocks; ++blk) {
+      const Eigen::Index i0 = blk * sf_block_, i1 = std::min(n, i0 + sf_block_);
       for (int axis = 0; axis < 3; ++axis) {
         PhaseTables(i0, i1, n, nm, two_pi_over_l, position.col(axis).data(), cos_[axis].data(),
                     sin_[axis].data());
       }
+      double* out = sf_partial_.data() + 4 * static_cast<size_t>(blk) * entries;
+      for (const KGroup& k : groups_) {
+        const Tables t = TablesOf(k.a, k.b, cos_, sin_);
+        XyPhase(i0, i1, t, q, xy, xy + sf_block_);
+        StructureFactorSums(i1 - i0, k.c_max, xy, xy + sf_block_, cos_[2].data() + i0,
+                            sin_[2].data() + i0, n, out + 4 * k.first);
+      }
     }
-    // Structure factors, one (a, b) group per iteration.
-    double* xy = scratch_[omp_get_thread_num()].data();
-#pragma omp for schedule(dynamic, 1)
+    // S(k) from the block shares in block order, the force coefficients and the energy terms.
+#pragma omp for schedule(static)
     for (int g = 0; g < num_groups; ++g) {
       const KGroup& k = groups_[g];
-      const Tables t = TablesOf(k.a, k.b, cos_, sin_);
-      XyPhase(0, n, t, q, xy, xy + n);
-      StructureFactors(n, k.c_max, xy, xy + n, cos_[2].data(), sin_[2].data(),
-                       sp_re_.data() + k.first, sp_im_.data() + k.first, sm_re_.data() + k.first,
-                       sm_im_.data() + k.first);
-      // k = 0 and -c outside the half space (a = b = 0; c = 0 is +c only) contribute nothing.
-      const int e = k.first;
-      sm_re_[e] = sm_im_[e] = 0.0;
-      if (k.a == 0 && k.b == 0) {
-        sp_re_[e] = sp_im_[e] = 0.0;
-        for (int c = 0; c <= k.c_max; ++c) sm_re_[e + c] = sm_im_[e + c] = 0.0;
+      for (int c = 0; c <= k.c_max; ++c) {
+        const size_t e = k.first + c;
+        double sum[4] = {0.0, 0.0, 0.0, 0.0};
+        for (int blk = 0; blk < sf_blocks; ++blk) {
+          const double* part = sf_partial_.data() + 4 * (static_cast<size_t>(blk) * entries + e);
+          for (int v = 0; v < 4; ++v) sum[v] += part[v];
+        }
+        double p_re = sum[0] - sum[1], p_im = sum[2] + sum[3];
+        double m_re = sum[0] + sum[1], m_im = sum[3] - sum[2];
+        // k = 0 and -c outside the half space (c = 0, or a = b = 0) contribute nothing.
+        if (c == 0 || (k.a == 0 && k.b == 0)) m_re = m_im = 0.0;
+        if (c == 0 && k.a == 0 && k.b == 0) p_re = p_im = 0.0;
+        const double f = k_factor_[e];
+        energy_term_[e] = f * ((p_re * p_re + p_im * p_im) + (m_re * m_re + m_im * m_im));
+        coef_a_[e] = f * (p_re + m_re);
+        coef_b_[e] = f * (p_im + m_im);
+        coef_c_[e] = f * (p_re - m_re);
+        coef_d_[e] = f * (p_im - m_im);
       }
     }
 #pragma omp single
-    {
-      const size_t entries = k_factor_.size();
-      for (size_t e = 0; e < entries; ++e) {
-        const double f = k_factor_[e];
-        recip_energy += f * ((sp_re_[e] * sp_re_[e] + sp_im_[e] * sp_im_[e]) +
-                             (sm_re_[e] * sm_re_[e] + sm_im_[e] * sm_im_[e]));
-        coef_a_[e] = f * (sp_re_[e] + sm_re_[e]);
-        coef_b_[e] = f * (sp_im_[e] + sm_im_[e]);
-        coef_c_[e] = f * (sp_re_[e] - sm_re_[e]);
-        coef_d_[e] = f * (sp_im_[e] - sm_im_[e]);
-      }
-    }
-    // F_i = 2 q_i sum_k f_k k [sin(k.r_i) Re S - cos(k.r_i) Im S] over the half space (the -k
-    // term equals the k term), k-vectors in a fixed order for every particle.
+    for (size_t e = 0; e < entries; ++e) recip_energy += energy_term_[e];
+      // F_i = 2 q_i sum_k f_k k [sin(k.r_i) Re S - cos(k.r_i) Im S] over the half space (the -k
+      // term equals the k term), k-vectors in a fixed order for every particle.
 #pragma omp for schedule(static)
     for (Eigen::Index blk = 0; blk < blocks; ++blk) {
       const Eigen::Index i0 = blk * kForceBlock, i1 = std::min(n, i0 + kForceBlock);

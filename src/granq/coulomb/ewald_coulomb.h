@@ -77,11 +77,14 @@ class EwaldCoulomb final : public CoulombSolver {
   };
   std::vector<KGroup> groups_;
   // Per entry: (4 pi / V) exp(-k^2 / 4 alpha^2) / k^2 (0 for k = 0), so E_recip = sum f |S|^2;
-  // S(a, b, +c) and S(a, b, -c) (the latter 0 where -c is not in the half space); the force
-  // coefficients f (Re S+ +- Re S-), f (Im S+ +- Im S-).
-  std::vector<double> k_factor_;
-  std::vector<double> sp_re_, sp_im_, sm_re_, sm_im_;
+  // its energy term f (|S(a, b, +c)|^2 + |S(a, b, -c)|^2) (the latter 0 where -c is not in the
+  // half space); the force coefficients f (Re S+ +- Re S-), f (Im S+ +- Im S-).
+  std::vector<double> k_factor_, energy_term_;
   std::vector<double> coef_a_, coef_b_, coef_c_, coef_d_;
+  // Structure factors by particle blocks of sf_block_ (fixed by N): per block and entry the four
+  // sums of StructureFactorSums, added in block order.
+  Eigen::Index sf_block_ = 0;
+  std::vector<double> sf_partial_;
   int num_k_ = 0;  // k-vectors of the half space
   // Per-particle cos / sin (m 2 pi x_axis / L) for m = 0..n_max (particle index contiguous).
   Eigen::ArrayXXd cos_[3], sin_[3];

@@ -186,7 +186,7 @@ WorkFn SelectWork() {
 namespace {
 namespace all_pairs {
 
-constexpr int kChunks = 16;  // fixed, thread-count independent
+constexpr int kChunks = 32;  // fixed, thread-count independent
 constexpr int kRowBlock = 4;
 constexpr int kTile = 512;
 
