@@ -321,7 +321,6 @@ double EwaldCoulomb::ComputeForces(const Eigen::ArrayX3d& position, Eigen::Array
   const double* q = charge_.data();
   const size_t entries = k_factor_.size();
   const int sf_blocks = static_cast<int>((n + sf_block_ - 1) / sf_block_);
-  double recip_energy = 0.0;
 #pragma omp parallel num_threads(threads_)
   {
     // Per block of particles (fixed boundaries): cos / sin (m k1 x) for m = 0..n_max, then
@@ -366,10 +365,8 @@ double EwaldCoulomb::ComputeForces(const Eigen::ArrayX3d& position, Eigen::Array
         coef_d_[e] = f * (p_im - m_im);
       }
     }
-#pragma omp single
-    for (size_t e = 0; e < entries; ++e) recip_energy += energy_term_[e];
-      // F_i = 2 q_i sum_k f_k k [sin(k.r_i) Re S - cos(k.r_i) Im S] over the half space (the -k
-      // term equals the k term), k-vectors in a fixed order for every particle.
+    // F_i = 2 q_i sum_k f_k k [sin(k.r_i) Re S - cos(k.r_i) Im S] over the half space (the -k
+    // term equals the k term), k-vectors in a fixed order for every particle.
 #pragma omp for schedule(static)
     for (Eigen::Index blk = 0; blk < blocks; ++blk) {
       const Eigen::Index i0 = blk * kForceBlock, i1 = std::min(n, i0 + kForceBlock);
@@ -402,6 +399,8 @@ double EwaldCoulomb::ComputeForces(const Eigen::ArrayX3d& position, Eigen::Array
       }
     }
   }
+  double recip_energy = 0.0;
+  for (size_t e = 0; e < entries; ++e) recip_energy += energy_term_[e];
   const double alpha = parameters_.alpha;
   const double self_energy = -alpha / std::sqrt(std::numbers::pi) * sum_q2_;
   const double background =
