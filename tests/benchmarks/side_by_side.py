@@ -403,8 +403,10 @@ class Bench:
         return best, timings
 
     def match_granq(self, n, method, start, target, ref):
-        """The loosest request start * 2^(k/2) (k integer, at most 16 * start) whose measured
-        error is <= target (LAMMPS's): steps of 2 from start, then one of sqrt(2)."""
+        """The loosest request start * 2^(k/4) (k integer, at most 16 * start) whose measured
+        error is <= target (LAMMPS's): steps of 2 from start, then one of sqrt(2), then one of
+        2^(1/4), so that granq's measured error ends within 2^(1/4) of LAMMPS's from below
+        (as far as the measured error grows with the request) rather than up to 2x tighter."""
         tried = {}
 
         def measure(acc):
@@ -423,6 +425,9 @@ class Bench:
                 acc /= 2
         if acc * 2 <= min(0.1, start * 16) and measure(acc * math.sqrt(2)) <= target:
             acc *= math.sqrt(2)
+        if (acc * math.sqrt(2) <= min(0.1, start * 16) and
+                measure(acc * 2 ** 0.25) <= target):
+            acc *= 2 ** 0.25
         (rel, ab), params = tried[acc]
         return acc, rel, ab, params
 
