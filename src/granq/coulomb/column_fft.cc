@@ -28,6 +28,16 @@ struct Plan {
   const double* weight = nullptr;
 };
 
+// The transform itself (no scalings) of a ColumnFft's stages.
+Plan StagesPlan(int n, int sign, const std::vector<int>& radix,
+                const std::vector<double>& twiddle) {
+  return {.n = n,
+          .sign = sign,
+          .stages = static_cast<int>(radix.size()),
+          .radix = radix.data(),
+          .twiddle = twiddle.data()};
+}
+
 // DFT of R points, b_u = sum_t a_t exp(sign 2 pi i t u / R), per lane.
 template <int R>
 [[gnu::always_inline]] inline void Butterfly(int sign, const Lanes* ar, const Lanes* ai, Lanes* br,
@@ -378,38 +388,25 @@ ColumnFft::ColumnFft(int n, int sign) : n_(n), sign_(sign < 0 ? -1 : 1) {
 }
 
 void ColumnFft::Execute(fftw_complex* data, std::ptrdiff_t stride, double* work) const {
-  const Plan plan{.n = n_,
-                  .sign = sign_,
-                  .stages = static_cast<int>(radix_.size()),
-                  .radix = radix_.data(),
-                  .twiddle = twiddle_.data()};
-  Run(plan, data, data, stride, work);
+  Run(StagesPlan(n_, sign_, radix_, twiddle_), data, data, stride, work);
 }
 
 void ColumnFft::ExecuteDerivative(const fftw_complex* in, fftw_complex* out, std::ptrdiff_t stride,
                                   const double* k_element, const double* k_column,
                                   double* work) const {
-  const Plan plan{.n = n_,
-                  .sign = sign_,
-                  .stages = static_cast<int>(radix_.size()),
-                  .radix = radix_.data(),
-                  .twiddle = twiddle_.data(),
-                  .k_element = k_element,
-                  .k_column = k_element != nullptr ? nullptr : k_column};
+  Plan plan = StagesPlan(n_, sign_, radix_, twiddle_);
+  plan.k_element = k_element;
+  plan.k_column = k_element != nullptr ? nullptr : k_column;
   Run(plan, in, out, stride, work);
 }
 
 double ColumnFft::ExecuteInfluence(fftw_complex* data, std::ptrdiff_t stride, const double* g,
                                    std::ptrdiff_t g_stride, const double* weight,
                                    double* work) const {
-  const Plan plan{.n = n_,
-                  .sign = sign_,
-                  .stages = static_cast<int>(radix_.size()),
-                  .radix = radix_.data(),
-                  .twiddle = twiddle_.data(),
-                  .g = g,
-                  .g_stride = g_stride,
-                  .weight = weight};
+  Plan plan = StagesPlan(n_, sign_, radix_, twiddle_);
+  plan.g = g;
+  plan.g_stride = g_stride;
+  plan.weight = weight;
   return Run(plan, data, data, stride, work);
 }
 
@@ -432,23 +429,17 @@ RowFft::RowFft(int m) : m_(m) {
 
 void RowFft::Forward(const double* real, std::ptrdiff_t real_stride, fftw_complex* out,
                      std::ptrdiff_t out_stride, double* work) const {
-  const RowPlan plan{.core = {.n = forward_.n_,
-                              .sign = forward_.sign_,
-                              .stages = static_cast<int>(forward_.radix_.size()),
-                              .radix = forward_.radix_.data(),
-                              .twiddle = forward_.twiddle_.data()},
-                     .w = w_.data()};
+  const RowPlan plan{
+      .core = StagesPlan(forward_.n_, forward_.sign_, forward_.radix_, forward_.twiddle_),
+      .w = w_.data()};
   RowsForward(plan, real, real_stride, out, out_stride, work);
 }
 
 void RowFft::Backward(const fftw_complex* in, std::ptrdiff_t in_stride, double* real,
                       std::ptrdiff_t real_stride, double* work) const {
-  const RowPlan plan{.core = {.n = backward_.n_,
-                              .sign = backward_.sign_,
-                              .stages = static_cast<int>(backward_.radix_.size()),
-                              .radix = backward_.radix_.data(),
-                              .twiddle = backward_.twiddle_.data()},
-                     .w = w_.data()};
+  const RowPlan plan{
+      .core = StagesPlan(backward_.n_, backward_.sign_, backward_.radix_, backward_.twiddle_),
+      .w = w_.data()};
   RowsBackward(plan, in, in_stride, real, real_stride, work);
 }
 
