@@ -333,6 +333,39 @@ TEST(EwaldRealSpace, AllPairsKernelsAgreeAndAreThreadCountIndependent) {
   }
 }
 
+// The cell path's AVX-512 loops (compress and expand, four pair blocks at a time) against its
+// baseline x86-64 loops: the same pairs in the same order with the same arithmetic, so the same
+// bits, for cells of r_c, r_c / 2 and r_c / 3 and for a cluster too dense for a cell's list.
+TEST(EwaldRealSpace, CellKernelsGiveTheSameBitsOnEveryInstructionSet) {
+  struct Case {
+    int uniform, clustered;
+    double length, cutoff;
+  };
+  for (const Case& c : {Case{8000, 0, 43.1, 4.9}, Case{6000, 0, 30.0, 6.0},
+                        Case{5400, 0, 30.0, 9.0}, Case{1500, 5000, 40.0, 6.0}}) {
+    const int n = c.uniform + c.clustered;
+    Random rng(11, RandomPurpose::kPlacement);
+    Eigen::ArrayX3d r(n, 3);
+    Eigen::ArrayXd q(n);
+    for (int i = 0; i < n; ++i) {
+      const double side = i < c.uniform ? c.length : 3.0;
+      for (int k = 0; k < 3; ++k) r(i, k) = side * rng.Uniform();
+      q[i] = i % 4 == 0 ? -1.0 : 0.7;
+    }
+    const PeriodicBox box{c.length};
+    using Kernel = EwaldRealSpace::AllPairsKernel;
+    EwaldRealSpace best(box, n, 3.0 / c.cutoff, c.cutoff, 2);
+    EwaldRealSpace portable(box, n, 3.0 / c.cutoff, c.cutoff, 2, Kernel::kPortable);
+    ASSERT_GT(best.cells_per_side(), 1);
+    Eigen::ArrayX3d f_best = Eigen::ArrayX3d::Zero(n, 3), f_portable = Eigen::ArrayX3d::Zero(n, 3);
+    const double e_best = best.AddForces(r, q, f_best);
+    const double e_portable = portable.AddForces(r, q, f_portable);
+    EXPECT_EQ(e_best, e_portable) << "reach " << best.reach();
+    EXPECT_TRUE((f_best == f_portable).all()) << "reach " << best.reach() << ": max difference "
+                                              << (f_best - f_portable).abs().maxCoeff();
+  }
+}
+
 // N = 1000 at number density 0.1, absolute RMS force error 1e-5 (the LAMMPS setting): tuned
 // parameters on 1, 2, 3 and 8 threads give the same bits.
 TEST(EwaldCoulomb, BitIdenticalForAnyThreadCountAtTheBenchmarkDensity) {

@@ -460,8 +460,10 @@ EwaldRealSpace::EwaldRealSpace(const PeriodicBox& box, Eigen::Index particles, d
     b.index.assign(kBufferSize, 0);
     b.lslot.assign(kBufferSize, 0);
     b.chunk_mask.assign(kBufferSize / kLanes + 1, 0);
+    b.segment_mask.assign(kListCapacity / kLanes + kMaxSegments + 1, 0);
   }
   avx512_all_pairs_ = m_ == 1 && kernel != AllPairsKernel::kPortable && all_pairs::CpuHasAvx512();
+  portable_cells_ = kernel == AllPairsKernel::kPortable;
   if (avx512_all_pairs_) {
     // Row i has N - 1 - i pairs: chunks of about equal pair counts, at multiples of the row block.
     const int np = static_cast<int>(particles);
@@ -558,7 +560,8 @@ double EwaldRealSpace::AddForces(const Eigen::ArrayX3d& position, const Eigen::A
   if (avx512_all_pairs_) return AllPairsAvx512(position, charge, force, tasks);
   const int n = static_cast<int>(position.rows());
   Sort(position, charge);
-  static const WorkFn work = SelectWork();
+  static const WorkFn best = SelectWork();
+  const WorkFn work = portable_cells_ ? isa_default::Work : best;
   const Context k{.x = sx_.data(),
                   .y = sy_.data(),
                   .z = sz_.data(),

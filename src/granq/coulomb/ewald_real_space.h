@@ -13,7 +13,12 @@
 // (AVX-512 compress where available), the pair function runs over the packed pairs at full
 // vector width with erfc and exp evaluated by polynomials (ewald_detail below, ~1e-13 relative)
 // instead of libm calls, and the reactions are gathered per list entry, then added to the
-// partners once per cell.
+// partners once per cell. The AVX-512 loops keep the chunks of the list on a fixed 8-entry grid
+// (successive particles then update the same 64-byte blocks of reactions, which the CPU forwards
+// from store to load), run four blocks of packed pairs at once through the pair function (its
+// polynomials are long dependency chains), keep the lane sums in registers, and expand the
+// reactions back onto their slots by the masks of the list build instead of gathers and
+// scatters; a test checks that they give the bits of the baseline loops.
 //
 // Determinism: the work is split into z-slabs of >= reach cell layers, a number fixed by the
 // geometry; a slab's pairs reach only into itself and the next slab, whose share goes to a
@@ -60,7 +65,9 @@ class EwaldRealSpace {
   // and a refined reciprocal square root; the pairs are cut into a fixed number of row chunks,
   // each with its own force buffer, added in chunk order (bit-identical for any thread count).
   // kPortable is the packed scalar loop of the cell path, every pair from both ends. The two
-  // differ in the last bits only. Asking for kAvx512 without the CPU support throws.
+  // differ in the last bits only. Asking for kAvx512 without the CPU support throws. With cells,
+  // kPortable runs the baseline x86-64 loops in place of the best the CPU has (for tests: every
+  // variant of the cell path gives the same bits).
   enum class AllPairsKernel { kAuto, kAvx512, kPortable };
 
   EwaldRealSpace(const PeriodicBox& box, Eigen::Index particles, double alpha, double cutoff,
@@ -88,7 +95,8 @@ class EwaldRealSpace {
     std::vector<int64_t> index;
     std::vector<double> lx, ly, lz, lq, lfx, lfy, lfz;
     std::vector<int64_t> lslot;
-    std::vector<uint8_t> chunk_mask;  // which entries of each 8-entry list chunk were packed
+    std::vector<uint8_t> chunk_mask;    // which entries of each 8-entry list chunk were packed
+    std::vector<uint8_t> segment_mask;  // which slots of each 8-slot segment chunk were listed
   };
 
  private:
@@ -102,6 +110,7 @@ class EwaldRealSpace {
   int threads_;
   int m_;      // cells per side; 1 means all pairs by minimum image
   int reach_;  // neighbour cells searched each way per axis (1..3; 0 for all pairs)
+  bool portable_cells_ = false;  // the baseline loops of the cell path (AllPairsKernel::kPortable)
   std::vector<int> cell_start_, sorted_, slot_of_, cell_of_, cursor_;
   std::vector<int> slab_layer_;            // first z-layer of each slab, then m
   std::vector<double> sx_, sy_, sz_, sq_;  // coordinates and charges in cell order

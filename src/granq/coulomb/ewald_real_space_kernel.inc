@@ -95,6 +95,129 @@ template <bool kTail>
   PairTerms<true>(k, b, full, count - full, qi, acc);
 }
 
+#if GRANQ_RS_AVX512
+// The lane sums in registers (fx, fy, fz, e), for the list path.
+struct LaneRegs {
+  __m512d fx, fy, fz, e;
+};
+
+// kBlocks blocks of packed pairs from s, the last one holding the lanes in `last` only: the same
+// operations in the same order per lane as PairTerms (no FMA), so the same bits. The erfc and exp
+// polynomials are chains of ~60 dependent operations; one block alone leaves the FPU waiting on
+// their latency, so every step here is issued for all blocks before the next.
+template <int kBlocks>
+[[gnu::always_inline]] inline void PairTermsBlocks(const Context& k, PairBuffer& b, int s,
+                                                   double qi, __mmask8 last, LaneRegs& acc) {
+  using V = __m512d;
+  constexpr double kLog2e = 1.4426950408889634074;
+  constexpr double kLn2Hi = 6.93147180369123816490e-01;
+  constexpr double kLn2Lo = 1.90821492927058770002e-10;
+  constexpr double kShifter = 6755399441055744.0;
+  constexpr double kExpPoly[] = {1.0 / 479001600.0,
+                                 1.0 / 39916800.0,
+                                 1.0 / 3628800.0,
+                                 1.0 / 362880.0,
+                                 1.0 / 40320.0,
+                                 1.0 / 5040.0,
+                                 1.0 / 720.0,
+                                 1.0 / 120.0,
+                                 1.0 / 24.0,
+                                 1.0 / 6.0,
+                                 0.5,
+                                 1.0,
+                                 1.0};
+  const V alpha = _mm512_set1_pd(k.alpha), c = _mm512_set1_pd(k.two_alpha_over_sqrt_pi);
+  const V q_i = _mm512_set1_pd(qi), one = _mm512_set1_pd(1.0);
+  V dx[kBlocks], dy[kBlocks], dz[kBlocks], r[kBlocks], inv_r[kBlocks], x[kBlocks], y[kBlocks];
+  V shifted[kBlocks], n[kBlocks], red[kBlocks], p[kBlocks], g[kBlocks], t[kBlocks], h[kBlocks];
+#define GRANQ_EACH _Pragma("GCC unroll 4") for (int v = 0; v < kBlocks; ++v)
+  GRANQ_EACH {
+    // Unused lanes of the last block see r = 1 (finite terms), masked out of every sum.
+    const __mmask8 in = v == kBlocks - 1 ? last : 0xFF;
+    dx[v] = _mm512_mask_loadu_pd(one, in, b.dx.data() + s + v * kLanes);
+    dy[v] = _mm512_maskz_loadu_pd(in, b.dy.data() + s + v * kLanes);
+    dz[v] = _mm512_maskz_loadu_pd(in, b.dz.data() + s + v * kLanes);
+  }
+  GRANQ_EACH {
+    r[v] = _mm512_sqrt_pd(
+        _mm512_add_pd(_mm512_add_pd(_mm512_mul_pd(dx[v], dx[v]), _mm512_mul_pd(dy[v], dy[v])),
+                      _mm512_mul_pd(dz[v], dz[v])));
+  }
+  GRANQ_EACH {
+    x[v] = _mm512_mul_pd(alpha, r[v]);
+    t[v] = _mm512_div_pd(one, _mm512_add_pd(one, _mm512_mul_pd(_mm512_set1_pd(kErfcP), x[v])));
+  }
+  GRANQ_EACH inv_r[v] = _mm512_div_pd(one, r[v]);
+  // ExpNeg(-(x^2)): clamp, Cody-Waite reduction, Taylor polynomial, times 2^n.
+  GRANQ_EACH {
+    y[v] = _mm512_max_pd(_mm512_sub_pd(_mm512_setzero_pd(), _mm512_mul_pd(x[v], x[v])),
+                         _mm512_set1_pd(-708.0));
+    shifted[v] =
+        _mm512_add_pd(_mm512_mul_pd(y[v], _mm512_set1_pd(kLog2e)), _mm512_set1_pd(kShifter));
+    n[v] = _mm512_sub_pd(shifted[v], _mm512_set1_pd(kShifter));
+    red[v] = _mm512_sub_pd(_mm512_sub_pd(y[v], _mm512_mul_pd(n[v], _mm512_set1_pd(kLn2Hi))),
+                           _mm512_mul_pd(n[v], _mm512_set1_pd(kLn2Lo)));
+    p[v] = _mm512_set1_pd(kExpPoly[0]);
+    h[v] = _mm512_set1_pd(kErfcPoly[0]);
+  }
+  // The two Horner chains side by side: exp's 12 steps, erfc's 18.
+#pragma GCC unroll 18
+  for (int d = 1; d <= kErfcDegree; ++d) {
+    if (d <= 12) {
+      GRANQ_EACH p[v] = _mm512_add_pd(_mm512_mul_pd(p[v], red[v]), _mm512_set1_pd(kExpPoly[d]));
+    }
+    GRANQ_EACH h[v] = _mm512_add_pd(_mm512_mul_pd(h[v], t[v]), _mm512_set1_pd(kErfcPoly[d]));
+  }
+  GRANQ_EACH {
+    const __m512i bits = _mm512_sub_epi64(_mm512_castpd_si512(shifted[v]),
+                                          _mm512_castpd_si512(_mm512_set1_pd(kShifter)));
+    const __m512i scale = _mm512_slli_epi64(_mm512_add_epi64(bits, _mm512_set1_epi64(1023)), 52);
+    g[v] = _mm512_mul_pd(p[v], _mm512_castsi512_pd(scale));
+  }
+  for (int v = 0; v < kBlocks; ++v) {
+    const __mmask8 in = v == kBlocks - 1 ? last : 0xFF;
+    const V erfc_over_r = _mm512_mul_pd(_mm512_mul_pd(_mm512_mul_pd(t[v], h[v]), g[v]), inv_r[v]);
+    const V qq = _mm512_mul_pd(q_i, _mm512_maskz_loadu_pd(in, b.q.data() + s + v * kLanes));
+    const V scalar =
+        _mm512_mul_pd(_mm512_mul_pd(qq, _mm512_add_pd(erfc_over_r, _mm512_mul_pd(c, g[v]))),
+                      _mm512_mul_pd(inv_r[v], inv_r[v]));
+    const V fx = _mm512_mul_pd(scalar, dx[v]), fy = _mm512_mul_pd(scalar, dy[v]),
+            fz = _mm512_mul_pd(scalar, dz[v]);
+    _mm512_storeu_pd(b.px.data() + s + v * kLanes, fx);
+    _mm512_storeu_pd(b.py.data() + s + v * kLanes, fy);
+    _mm512_storeu_pd(b.pz.data() + s + v * kLanes, fz);
+    acc.fx = _mm512_mask_add_pd(acc.fx, in, acc.fx, fx);
+    acc.fy = _mm512_mask_add_pd(acc.fy, in, acc.fy, fy);
+    acc.fz = _mm512_mask_add_pd(acc.fz, in, acc.fz, fz);
+    acc.e = _mm512_mask_add_pd(acc.e, in, acc.e, _mm512_mul_pd(qq, erfc_over_r));
+  }
+#undef GRANQ_EACH
+}
+#endif
+
+#if GRANQ_RS_AVX512
+// All `count` packed pairs into register lane sums: four blocks at a time, then single blocks,
+// the last one partial (the order of AllPairTerms).
+[[gnu::always_inline]] inline void AllPairTermsRegs(const Context& k, PairBuffer& b, int count,
+                                                    double qi, LaneRegs& acc) {
+  int s = 0;
+  for (; s + 4 * kLanes <= count; s += 4 * kLanes) PairTermsBlocks<4>(k, b, s, qi, 0xFF, acc);
+  for (; s < count; s += kLanes) {
+    const int left = count - s;
+    PairTermsBlocks<1>(k, b, s, qi, left >= kLanes ? 0xFF : static_cast<__mmask8>((1u << left) - 1),
+                       acc);
+  }
+}
+
+// LaneSum's order, ((v0 + v1) + (v2 + v3)) + ((v4 + v5) + (v6 + v7)), by in-register swaps.
+GRANQ_AVX512 inline double LaneSum512(__m512d v) {
+  v = _mm512_add_pd(v, _mm512_permute_pd(v, 0x55));
+  v = _mm512_add_pd(v, _mm512_permutex_pd(v, _MM_SHUFFLE(1, 0, 3, 2)));
+  v = _mm512_add_pd(v, _mm512_shuffle_f64x2(v, v, _MM_SHUFFLE(1, 0, 3, 2)));
+  return _mm512_cvtsd_f64(v);
+}
+#endif
+
 [[gnu::always_inline]] inline double LaneSum(const double* v) {
   return ((v[0] + v[1]) + (v[2] + v[3])) + ((v[4] + v[5]) + (v[6] + v[7]));
 }
@@ -114,9 +237,12 @@ template <bool kTail>
 // then packs its partners from the list (those after it), runs the pair function over them and
 // leaves the reactions in the list's accumulators, which go to the partners' slots at the end.
 
-// Appends the candidates of a segment that lie within r_c of the box [lo, hi] to the list.
+// Appends the candidates of a segment that lie within r_c of the box [lo, hi] to the list; with
+// AVX-512 the mask of each 8-slot chunk goes to b.segment_mask from `masks` on (for ListCell's
+// write-back).
 [[gnu::always_inline]] inline int AppendNear(const Context& k, const Segment& s, const double* lo,
-                                             const double* hi, PairBuffer& b, int count) {
+                                             const double* hi, PairBuffer& b, int count,
+                                             [[maybe_unused]] int masks) {
   const double near2 = k.near2;
   double* __restrict lx = b.lx.data();
   double* __restrict ly = b.ly.data();
@@ -152,6 +278,7 @@ template <bool kTail>
                      _mm512_maskz_compress_pd(in, _mm512_maskz_loadu_pd(valid, k.q + j)));
     _mm512_storeu_si512(
         ls + count, _mm512_maskz_compress_epi64(in, _mm512_add_epi64(_mm512_set1_epi64(j), iota)));
+    b.segment_mask[masks++] = in;
     count += __builtin_popcount(in);
   }
 #else
@@ -190,9 +317,13 @@ template <bool kTail>
 #if GRANQ_RS_AVX512
   const __m512d rc2 = _mm512_set1_pd(k.cutoff2), zero = _mm512_setzero_pd();
   const __m512d vxi = _mm512_set1_pd(xi), vyi = _mm512_set1_pd(yi), vzi = _mm512_set1_pd(zi);
-  for (int e = from; e < to; e += kLanes) {
-    const int left = to - e;
-    const __mmask8 valid = left >= kLanes ? 0xFF : static_cast<__mmask8>((1u << left) - 1);
+  // Chunks on the fixed grid of 8 list entries (lanes before `from` masked out), so that the
+  // reaction updates of successive particles (ListCell) load and store the same 64-byte blocks
+  // and the loads are forwarded from the previous stores.
+  for (int e = from & ~(kLanes - 1); e < to; e += kLanes) {
+    const int left = to - e, skip = std::max(from - e, 0);
+    const unsigned upto = left >= kLanes ? 0xFFu : (1u << left) - 1u;
+    const __mmask8 valid = static_cast<__mmask8>(upto & (0xFFu << skip));
     const __m512d dx = _mm512_sub_pd(vxi, _mm512_maskz_loadu_pd(valid, lx + e));
     const __m512d dy = _mm512_sub_pd(vyi, _mm512_maskz_loadu_pd(valid, ly + e));
     const __m512d dz = _mm512_sub_pd(vzi, _mm512_maskz_loadu_pd(valid, lz + e));
@@ -207,7 +338,7 @@ template <bool kTail>
     _mm512_storeu_pd(bz + count, _mm512_maskz_compress_pd(in, dz));
     _mm512_storeu_pd(bq + count,
                      _mm512_maskz_compress_pd(in, _mm512_maskz_loadu_pd(valid, lq + e)));
-    b.chunk_mask[(e - from) / kLanes] = in;
+    b.chunk_mask[e / kLanes] = in;
     count += __builtin_popcount(in);
   }
 #else
@@ -258,10 +389,14 @@ template <bool kTail>
   // slots are all in this slab or all in the next.
   int run_end[kMaxSegments + 1];
   bool run_own[kMaxSegments + 1];
+  int run_masks[kMaxSegments + 1];  // first chunk mask of each segment's run
   run_end[0] = size;
   run_own[0] = true;
+  run_masks[0] = 0;
   for (int s = 0; s < segments; ++s) {
-    size = AppendNear(k, seg[s], lo, hi, b, size);
+    run_masks[s + 1] =
+        run_masks[s] + (s == 0 ? 0 : (seg[s - 1].end - seg[s - 1].begin + kLanes - 1) / kLanes);
+    size = AppendNear(k, seg[s], lo, hi, b, size, run_masks[s + 1]);
     run_end[s + 1] = size;
     run_own[s + 1] = seg[s].begin >= own_begin && seg[s].begin < own_end;
   }
@@ -274,56 +409,71 @@ template <bool kTail>
   for (int a = begin; a < end; ++a) {
     const int from = a - begin + 1;
     const int count = PackFromList(k, b, from, size, k.x[a], k.y[a], k.z[a]);
-    Lanes acc{};
-    AllPairTerms(k, b, count, k.q[a], acc);
 #if GRANQ_RS_AVX512
+    LaneRegs acc{_mm512_setzero_pd(), _mm512_setzero_pd(), _mm512_setzero_pd(),
+                 _mm512_setzero_pd()};
+    AllPairTermsRegs(k, b, count, k.q[a], acc);
     // Each list chunk of the pack gets its packed reactions back in place (expand), so the
     // accumulators are updated in order with plain vector loads and stores.
     const double* px = b.px.data();
     const double* py = b.py.data();
     const double* pz = b.pz.data();
+    // Full-width: the lanes not packed subtract +0, which leaves every value as it is.
     int offset = 0;
-    for (int e = from, chunk = 0; e < size; e += kLanes, ++chunk) {
-      const __mmask8 in = b.chunk_mask[chunk];
+    for (int e = from & ~(kLanes - 1); e < size; e += kLanes) {
+      const __mmask8 in = b.chunk_mask[e / kLanes];
       if (in == 0) continue;
       auto update = [&](double* lf, const double* p) {
         const __m512d v = _mm512_maskz_expand_pd(in, _mm512_loadu_pd(p + offset));
-        _mm512_mask_storeu_pd(lf + e, in, _mm512_sub_pd(_mm512_maskz_loadu_pd(in, lf + e), v));
+        _mm512_storeu_pd(lf + e, _mm512_sub_pd(_mm512_loadu_pd(lf + e), v));
       };
       update(lfx, px);
       update(lfy, py);
       update(lfz, pz);
       offset += __builtin_popcount(in);
     }
+    k.fx[a] += LaneSum512(acc.fx);
+    k.fy[a] += LaneSum512(acc.fy);
+    k.fz[a] += LaneSum512(acc.fz);
+    k.energy[a] = LaneSum512(acc.e);
 #else
+    Lanes acc{};
+    AllPairTerms(k, b, count, k.q[a], acc);
     for (int l = 0; l < count; ++l) {
       const int64_t e = b.index[l];
       lfx[e] -= b.px[l];
       lfy[e] -= b.py[l];
       lfz[e] -= b.pz[l];
     }
-#endif
     Store(k, acc, a);
+#endif
   }
-  // The gathered reactions to their slots (distinct within a cell's list).
+  // The gathered reactions to their slots (distinct within a cell's list), in list order.
   for (int r = 0; r <= segments; ++r) {
     double* tx = run_own[r] ? k.fx : k.gx;
     double* ty = run_own[r] ? k.fy : k.gy;
     double* tz = run_own[r] ? k.fz : k.gz;
     const int first = r == 0 ? 0 : run_end[r - 1];
 #if GRANQ_RS_AVX512
-    for (int e = first; e < run_end[r]; e += kLanes) {
-      const int left = run_end[r] - e;
+    // Run 0 (the cell) holds slots begin.. in order; a segment's run holds its slots picked by
+    // the chunk masks of AppendNear: each chunk's entries are expanded back onto its slots.
+    const bool cell_run = r == 0;
+    const int slot_begin = cell_run ? begin : seg[r - 1].begin;
+    const int slot_end = cell_run ? end : seg[r - 1].end;
+    int e = first;
+    for (int j = slot_begin, chunk = run_masks[r]; j < slot_end; j += kLanes, ++chunk) {
+      const int left = slot_end - j;
       const __mmask8 valid = left >= kLanes ? 0xFF : static_cast<__mmask8>((1u << left) - 1);
-      const __m512i slot = _mm512_maskz_loadu_epi64(valid, b.lslot.data() + e);
-      const __m512d zero = _mm512_setzero_pd();
+      const __mmask8 in = cell_run ? valid : static_cast<__mmask8>(b.segment_mask[chunk]);
+      if (in == 0) continue;
       auto add = [&](double* t, const double* lf) {
-        const __m512d v = _mm512_mask_i64gather_pd(zero, valid, slot, t, 8);
-        _mm512_mask_i64scatter_pd(t, valid, slot, _mm512_add_pd(v, _mm512_loadu_pd(lf + e)), 8);
+        const __m512d v = _mm512_maskz_expand_pd(in, _mm512_loadu_pd(lf + e));
+        _mm512_mask_storeu_pd(t + j, in, _mm512_add_pd(_mm512_maskz_loadu_pd(in, t + j), v));
       };
       add(tx, lfx);
       add(ty, lfy);
       add(tz, lfz);
+      e += __builtin_popcount(in);
     }
 #else
     for (int e = first; e < run_end[r]; ++e) {
