@@ -47,6 +47,28 @@ constexpr double kErfcPoly[kErfcDegree + 1] = {
     1.5507175021617455504e-1,  1.7490623378758392772e-1,  1.8482348628680757241e-1,
     1.8482348628294601008e-1};
 
+// exp(y), y <= 0 (ExpNeg in the kernel): y = n ln2 + r with n = rint(y log2 e) by the 1.5 * 2^52
+// shift, ln2 split so that n * kLn2Hi is exact (Cody & Waite), exp(r) by its Taylor polynomial
+// to r^12, highest power first.
+constexpr double kLog2e = 1.4426950408889634074;
+constexpr double kLn2Hi = 6.93147180369123816490e-01;  // 0x3fe62e42fee00000
+constexpr double kLn2Lo = 1.90821492927058770002e-10;
+constexpr double kShifter = 6755399441055744.0;  // 1.5 * 2^52: adding it rounds to an integer
+constexpr int kExpDegree = 12;
+constexpr double kExpPoly[kExpDegree + 1] = {1.0 / 479001600.0,
+                                             1.0 / 39916800.0,
+                                             1.0 / 3628800.0,
+                                             1.0 / 362880.0,
+                                             1.0 / 40320.0,
+                                             1.0 / 5040.0,
+                                             1.0 / 720.0,
+                                             1.0 / 120.0,
+                                             1.0 / 24.0,
+                                             1.0 / 6.0,
+                                             0.5,
+                                             1.0,
+                                             1.0};
+
 // What the pair loops need besides the per-thread buffers.
 struct Context {
   const double* x;  // coordinates and charges by slot (cell order)
@@ -198,30 +220,18 @@ GRANQ_AVX512 inline __m512d Set(double v) { return _mm512_set1_pd(v); }
 
 // exp(y), y <= 0: isa_default::ExpNeg with FMA.
 GRANQ_AVX512 inline __m512d ExpNeg512(__m512d y) {
-  constexpr double kLog2e = 1.4426950408889634074;
-  constexpr double kLn2Hi = 6.93147180369123816490e-01;
-  constexpr double kLn2Lo = 1.90821492927058770002e-10;
-  constexpr double kShifter = 6755399441055744.0;
   y = _mm512_max_pd(y, Set(-708.0));
   const __m512d shifted = _mm512_fmadd_pd(y, Set(kLog2e), Set(kShifter));
   const __m512d n = _mm512_sub_pd(shifted, Set(kShifter));
   const __m512d r = _mm512_fnmadd_pd(n, Set(kLn2Lo), _mm512_fnmadd_pd(n, Set(kLn2Hi), y));
-  // The Taylor polynomial to r^12 as lo(r) + r^7 hi(r): two short chains instead of one long.
+  // The Taylor polynomial to r^12 as lo(r) + r^7 hi(r): two short chains instead of one long
+  // (kExpPoly[0..5] and [6..12]).
   const __m512d r2 = _mm512_mul_pd(r, r);
   const __m512d r7 = _mm512_mul_pd(_mm512_mul_pd(r2, r2), _mm512_mul_pd(r2, r));
-  __m512d hi = Set(1.0 / 479001600.0);
-  hi = _mm512_fmadd_pd(hi, r, Set(1.0 / 39916800.0));
-  hi = _mm512_fmadd_pd(hi, r, Set(1.0 / 3628800.0));
-  hi = _mm512_fmadd_pd(hi, r, Set(1.0 / 362880.0));
-  hi = _mm512_fmadd_pd(hi, r, Set(1.0 / 40320.0));
-  hi = _mm512_fmadd_pd(hi, r, Set(1.0 / 5040.0));
-  __m512d lo = Set(1.0 / 720.0);
-  lo = _mm512_fmadd_pd(lo, r, Set(1.0 / 120.0));
-  lo = _mm512_fmadd_pd(lo, r, Set(1.0 / 24.0));
-  lo = _mm512_fmadd_pd(lo, r, Set(1.0 / 6.0));
-  lo = _mm512_fmadd_pd(lo, r, Set(0.5));
-  lo = _mm512_fmadd_pd(lo, r, Set(1.0));
-  lo = _mm512_fmadd_pd(lo, r, Set(1.0));
+  __m512d hi = Set(kExpPoly[0]);
+  for (int d = 1; d <= 5; ++d) hi = _mm512_fmadd_pd(hi, r, Set(kExpPoly[d]));
+  __m512d lo = Set(kExpPoly[6]);
+  for (int d = 7; d <= kExpDegree; ++d) lo = _mm512_fmadd_pd(lo, r, Set(kExpPoly[d]));
   const __m512d p = _mm512_fmadd_pd(hi, r7, lo);
   const __m512i bits =
       _mm512_sub_epi64(_mm512_castpd_si512(shifted), _mm512_castpd_si512(Set(kShifter)));

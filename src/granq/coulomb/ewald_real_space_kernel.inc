@@ -7,50 +7,35 @@
 //
 // Not a header: no include guard, no includes (ewald_real_space.cc has them).
 
+// Horner's rule for the polynomial poly (highest power first), written out: the vectoriser takes
+// no inner loops.
+template <int kDegree>
+[[gnu::always_inline]] inline double Horner(const double* poly, double t) {
+  if constexpr (kDegree == 0) {
+    return poly[0];
+  } else {
+    return Horner<kDegree - 1>(poly, t) * t + poly[kDegree];
+  }
+}
+
 // exp(y), y <= 0: y = n ln2 + r with |r| <= ln2 / 2 (Cody & Waite: ln2 split so that n * hi is
-// exact), exp(r) by its Taylor polynomial to r^12 (truncation < 2e-16 relative), times 2^n built
-// in the exponent bits. y is clamped at -708 so that 2^n stays normal.
+// exact), exp(r) by its Taylor polynomial to r^12 (kExpPoly; truncation < 2e-16 relative), times
+// 2^n built in the exponent bits. y is clamped at -708 so that 2^n stays normal.
 [[gnu::always_inline]] inline double ExpNeg(double y) {
-  constexpr double kLog2e = 1.4426950408889634074;
-  constexpr double kLn2Hi = 6.93147180369123816490e-01;  // 0x3fe62e42fee00000
-  constexpr double kLn2Lo = 1.90821492927058770002e-10;
-  constexpr double kShifter = 6755399441055744.0;  // 1.5 * 2^52: adding it rounds to an integer
   y = y < -708.0 ? -708.0 : y;
   const double shifted = y * kLog2e + kShifter;
   const double n = shifted - kShifter;
   const double r = (y - n * kLn2Hi) - n * kLn2Lo;
-  double p = 1.0 / 479001600.0;  // 1/12!
-  p = p * r + 1.0 / 39916800.0;
-  p = p * r + 1.0 / 3628800.0;
-  p = p * r + 1.0 / 362880.0;
-  p = p * r + 1.0 / 40320.0;
-  p = p * r + 1.0 / 5040.0;
-  p = p * r + 1.0 / 720.0;
-  p = p * r + 1.0 / 120.0;
-  p = p * r + 1.0 / 24.0;
-  p = p * r + 1.0 / 6.0;
-  p = p * r + 0.5;
-  p = p * r + 1.0;
-  p = p * r + 1.0;
+  const double p = Horner<kExpDegree>(kExpPoly, r);
   // The low bits of `shifted` hold n + 2^51; n + 1023 in the exponent field is 2^n.
   const int64_t bits = std::bit_cast<int64_t>(shifted) - std::bit_cast<int64_t>(kShifter);
   return p * std::bit_cast<double>((bits + 1023) << 52);
 }
 
-// Horner's rule for erfcx(x) / t (kErfcPoly), written out: the vectoriser takes no inner loops.
-template <int kDegree>
-[[gnu::always_inline]] inline double Horner(double t) {
-  if constexpr (kDegree == 0) {
-    return kErfcPoly[0];
-  } else {
-    return Horner<kDegree - 1>(t) * t + kErfcPoly[kDegree];
-  }
-}
-
 // erfc(x), x >= 0 (see ewald_detail::Erfc).
 [[gnu::always_inline]] inline double ErfcOf(double x, double exp_minus_x2) {
   const double t = 1.0 / (1.0 + kErfcP * x);
-  return t * Horner<kErfcDegree>(t) * exp_minus_x2;
+  return t * Horner<kErfcDegree>(kErfcPoly, t) * exp_minus_x2;
 }
 
 // Pair terms of `count` packed pairs from s (count = kLanes unless kTail) into the lanes; the pair
@@ -109,23 +94,6 @@ template <int kBlocks>
 [[gnu::always_inline]] inline void PairTermsBlocks(const Context& k, PairBuffer& b, int s,
                                                    double qi, __mmask8 last, LaneRegs& acc) {
   using V = __m512d;
-  constexpr double kLog2e = 1.4426950408889634074;
-  constexpr double kLn2Hi = 6.93147180369123816490e-01;
-  constexpr double kLn2Lo = 1.90821492927058770002e-10;
-  constexpr double kShifter = 6755399441055744.0;
-  constexpr double kExpPoly[] = {1.0 / 479001600.0,
-                                 1.0 / 39916800.0,
-                                 1.0 / 3628800.0,
-                                 1.0 / 362880.0,
-                                 1.0 / 40320.0,
-                                 1.0 / 5040.0,
-                                 1.0 / 720.0,
-                                 1.0 / 120.0,
-                                 1.0 / 24.0,
-                                 1.0 / 6.0,
-                                 0.5,
-                                 1.0,
-                                 1.0};
   const V alpha = _mm512_set1_pd(k.alpha), c = _mm512_set1_pd(k.two_alpha_over_sqrt_pi);
   const V q_i = _mm512_set1_pd(qi), one = _mm512_set1_pd(1.0);
   V dx[kBlocks], dy[kBlocks], dz[kBlocks], r[kBlocks], inv_r[kBlocks], x[kBlocks], y[kBlocks];
@@ -161,9 +129,10 @@ template <int kBlocks>
     h[v] = _mm512_set1_pd(kErfcPoly[0]);
   }
   // The two Horner chains side by side: exp's 12 steps, erfc's 18.
+  static_assert(kExpDegree <= kErfcDegree);
 #pragma GCC unroll 18
   for (int d = 1; d <= kErfcDegree; ++d) {
-    if (d <= 12) {
+    if (d <= kExpDegree) {
       GRANQ_EACH p[v] = _mm512_add_pd(_mm512_mul_pd(p[v], red[v]), _mm512_set1_pd(kExpPoly[d]));
     }
     GRANQ_EACH h[v] = _mm512_add_pd(_mm512_mul_pd(h[v], t[v]), _mm512_set1_pd(kErfcPoly[d]));
@@ -248,7 +217,6 @@ GRANQ_AVX512 inline double LaneSum512(__m512d v) {
   double* __restrict ly = b.ly.data();
   double* __restrict lz = b.lz.data();
   double* __restrict lq = b.lq.data();
-  int64_t* __restrict ls = b.lslot.data();
 #if GRANQ_RS_AVX512
   const __m512d sx = _mm512_set1_pd(s.sx), sy = _mm512_set1_pd(s.sy), sz = _mm512_set1_pd(s.sz);
   const __m512d lo_x = _mm512_set1_pd(lo[0]), lo_y = _mm512_set1_pd(lo[1]),
@@ -256,7 +224,6 @@ GRANQ_AVX512 inline double LaneSum512(__m512d v) {
   const __m512d hi_x = _mm512_set1_pd(hi[0]), hi_y = _mm512_set1_pd(hi[1]),
                 hi_z = _mm512_set1_pd(hi[2]);
   const __m512d zero = _mm512_setzero_pd(), vnear2 = _mm512_set1_pd(near2);
-  const __m512i iota = _mm512_set_epi64(7, 6, 5, 4, 3, 2, 1, 0);
   auto gap = [&](__m512d v, __m512d l, __m512d h) {
     return _mm512_mask_max_pd(
         zero, 0xFF, _mm512_mask_max_pd(zero, 0xFF, _mm512_sub_pd(l, v), _mm512_sub_pd(v, h)), zero);
@@ -276,12 +243,12 @@ GRANQ_AVX512 inline double LaneSum512(__m512d v) {
     _mm512_storeu_pd(lz + count, _mm512_maskz_compress_pd(in, z));
     _mm512_storeu_pd(lq + count,
                      _mm512_maskz_compress_pd(in, _mm512_maskz_loadu_pd(valid, k.q + j)));
-    _mm512_storeu_si512(
-        ls + count, _mm512_maskz_compress_epi64(in, _mm512_add_epi64(_mm512_set1_epi64(j), iota)));
     b.segment_mask[masks++] = in;
     count += __builtin_popcount(in);
   }
 #else
+  // The scalar write-back in ListCell finds the slots by index.
+  int64_t* __restrict ls = b.lslot.data();
   auto gap = [](double v, double l, double h) {
     const double a = l - v, c = v - h;
     const double m = a > c ? a : c;
@@ -383,19 +350,21 @@ GRANQ_AVX512 inline double LaneSum512(__m512d v) {
     b.ly[size] = k.y[j];
     b.lz[size] = k.z[j];
     b.lq[size] = k.q[j];
-    b.lslot[size] = j;
+#if !GRANQ_RS_AVX512
+    b.lslot[size] = j;  // the AVX-512 write-back needs no slots (run 0 is begin..end in order)
+#endif
   }
   // List entries [run_end[s - 1], run_end[s]) come from segment s - 1 (run 0: the cell), whose
   // slots are all in this slab or all in the next.
   int run_end[kMaxSegments + 1];
   bool run_own[kMaxSegments + 1];
-  int run_masks[kMaxSegments + 1];  // first chunk mask of each segment's run
+  int run_masks[kMaxSegments + 1];  // first chunk mask of each segment's run (AVX-512)
   run_end[0] = size;
   run_own[0] = true;
   run_masks[0] = 0;
-  for (int s = 0; s < segments; ++s) {
-    run_masks[s + 1] =
-        run_masks[s] + (s == 0 ? 0 : (seg[s - 1].end - seg[s - 1].begin + kLanes - 1) / kLanes);
+  for (int s = 0, masks = 0; s < segments; ++s) {
+    run_masks[s + 1] = masks;
+    masks += (seg[s].end - seg[s].begin + kLanes - 1) / kLanes;
     size = AppendNear(k, seg[s], lo, hi, b, size, run_masks[s + 1]);
     run_end[s + 1] = size;
     run_own[s + 1] = seg[s].begin >= own_begin && seg[s].begin < own_end;
