@@ -16,6 +16,7 @@
 #include <memory>
 #include <numbers>
 #include <optional>
+#include <random>
 #include <string>
 #include <vector>
 
@@ -26,6 +27,7 @@
 #include "granq/run_driver.h"
 #include "granq/simulation.h"
 #include "granq/v1/simulation_service.grpc.pb.h"
+#include "granq/v1/wire_limits.h"
 #include "service/proto_convert.h"
 #include "spec/convert.h"
 #include "spec/spec_json.h"
@@ -103,6 +105,7 @@ struct Context {
   std::string server;
   std::string token;
   bool json = false;
+  std::shared_ptr<grpc::Channel> channel;
   std::unique_ptr<granq::v1::Simulation::Stub> stub;
 
   void Prepare(grpc::ClientContext& ctx) const {
@@ -237,6 +240,22 @@ int CannotWrite(const std::string& path) {
 }
 
 int Usage(const char* problem);
+
+// A random UUID (version 4), the request_id of a submit.
+std::string NewRequestId() {
+  std::random_device device;
+  unsigned char bytes[16];
+  for (auto& b : bytes) b = static_cast<unsigned char>(device() & 0xff);
+  bytes[6] = static_cast<unsigned char>((bytes[6] & 0x0f) | 0x40);
+  bytes[8] = static_cast<unsigned char>((bytes[8] & 0x3f) | 0x80);
+  char text[40];
+  int n = 0;
+  for (int k = 0; k < 16; ++k) {
+    if (k == 4 || k == 6 || k == 8 || k == 10) text[n++] = '-';
+    n += std::snprintf(text + n, sizeof text - n, "%02x", bytes[k]);
+  }
+  return std::string(text, static_cast<size_t>(n));
+}
 
 // The run and its stored telemetry: the whole stream of a run that has ended, otherwise the
 // samples stored so far (without following the run).
@@ -431,7 +450,12 @@ int RunCli(const std::vector<std::string>& all) {
     ssl.pem_root_certs.assign(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
     credentials = grpc::SslCredentials(ssl);
   }
-  c.stub = granq::v1::Simulation::NewStub(grpc::CreateChannel(c.server, credentials));
+  // The message size limits granqd uses too (a FULL GetRun of a large inline spec fits).
+  grpc::ChannelArguments channel_args;
+  channel_args.SetMaxReceiveMessageSize(granq::v1::kMaxReplyBytes);
+  channel_args.SetMaxSendMessageSize(granq::v1::kMaxRequestBytes);
+  c.channel = grpc::CreateCustomChannel(c.server, credentials, channel_args);
+  c.stub = granq::v1::Simulation::NewStub(c.channel);
   const std::string verb = args[0];
   auto need_run = [&]() -> std::optional<std::string> {
     if (args.size() < 2) return std::nullopt;
@@ -446,10 +470,22 @@ int RunCli(const std::vector<std::string>& all) {
       std::fprintf(stderr, "granq: %s\n", error.c_str());
       return 2;
     }
-    grpc::ClientContext ctx;
-    c.Prepare(ctx);
+    // An idempotency key: a retry after a lost reply returns the run the first try made.
+    request.set_request_id(NewRequestId());
     Run run;
-    if (auto s = c.stub->SubmitRun(&ctx, request, &run); !s.ok()) return Fail(s, c.server);
+    grpc::Status status;
+    for (int attempt = 0; attempt < 2; ++attempt) {
+      grpc::ClientContext ctx;
+      c.Prepare(ctx);
+      status = c.stub->SubmitRun(&ctx, request, &run);
+      if (status.error_code() != grpc::StatusCode::UNAVAILABLE || attempt > 0) break;
+      std::fprintf(stderr,
+                   "granq: granqd at %s did not answer (%s); retrying once with the same "
+                   "request id %s\n",
+                   c.server.c_str(), status.error_message().c_str(), request.request_id().c_str());
+      c.channel->WaitForConnected(std::chrono::system_clock::now() + std::chrono::seconds(30));
+    }
+    if (!status.ok()) return Fail(status, c.server);
     if (c.json && !watch) {
       std::printf("%s\n", Json(run).c_str());
     } else if (!c.json) {

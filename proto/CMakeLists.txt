@@ -4,7 +4,8 @@ add_library(granq_proto STATIC
   granq/v1/simulation_service.proto
 )
 target_link_libraries(granq_proto PUBLIC protobuf::libprotobuf gRPC::grpc++)
-target_include_directories(granq_proto PUBLIC ${CMAKE_CURRENT_BINARY_DIR})
+# Generated headers, and wire_limits.h beside the .proto files.
+target_include_directories(granq_proto PUBLIC ${CMAKE_CURRENT_BINARY_DIR} ${CMAKE_CURRENT_SOURCE_DIR})
 protobuf_generate(TARGET granq_proto LANGUAGE cpp
   IMPORT_DIRS ${CMAKE_CURRENT_SOURCE_DIR}
   PROTOC_OUT_DIR ${CMAKE_CURRENT_BINARY_DIR})

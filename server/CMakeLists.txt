@@ -31,11 +31,16 @@ target_link_libraries(granq_store
 # granq_server_lib: the job manager (no gRPC) and the thin gRPC service over it.
 add_library(granq_server_lib STATIC
   service/auth.cc
+  service/data_dir.cc
+  service/executor.cc
   service/fair_queue.cc
+  service/feed_waiter.cc
   service/job_manager.cc
+  service/log.cc
   service/metrics.cc
   service/simulation_service.cc
   service/store_writer.cc
+  service/stream_slots.cc
   service/telemetry_hub.cc
 )
 target_include_directories(granq_server_lib PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
@@ -102,3 +107,4 @@ target_link_libraries(granq_http
 add_executable(granqd daemon/granqd_main.cc)
 target_link_libraries(granqd PRIVATE granq_server_lib granq_http gRPC::grpc++_reflection
                       granq_warnings)
+target_compile_definitions(granqd PRIVATE GRANQ_VERSION="${PROJECT_VERSION}")

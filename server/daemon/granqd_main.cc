@@ -1,8 +1,9 @@
-// granqd: the granq simulation daemon (BRIEF.md section 5).
+// granqd: the granq simulation daemon (docs/service.md).
 //   granqd [--listen ADDR] [--data-dir DIR] [--workers K]
 // Defaults: 127.0.0.1:50051, ./granq-data, one worker per core. Serves granq.v1.Simulation, the
-// standard gRPC health service and server reflection. SIGTERM/SIGINT: health NOT_SERVING,
-// running runs checkpointed and requeued, then the server stops (2 s grace for streams).
+// standard gRPC health service and server reflection. One daemon per data dir (a lock) and per
+// port (no SO_REUSEPORT). SIGTERM/SIGINT: health NOT_SERVING, running runs checkpointed and
+// requeued, then the server stops (2 s grace for streams). SIGHUP re-reads the tokens file.
 #include <arpa/inet.h>
 #include <grpcpp/ext/proto_server_reflection_plugin.h>
 #include <grpcpp/grpcpp.h>
@@ -19,9 +20,11 @@
 #include <thread>
 
 #include "granq/io/output_directory.h"
+#include "granq/v1/wire_limits.h"
 #include "http/http_server.h"
 #include "service/auth.h"
 #include "service/job_manager.h"
+#include "service/log.h"
 #include "service/simulation_service.h"
 
 namespace {
@@ -34,6 +37,11 @@ constexpr char kUsage[] =
     "              without it every call is the single local user\n"
     "  --max-queued-per-user N (default 1000), --max-running-per-user N, --max-particles N,\n"
     "  --max-steps N: per-user and per-run quotas, 0 = no limit\n"
+    "  --max-streams-per-user N (default 64), --max-streams N (default 1024): telemetry\n"
+    "              streams open at once (gRPC and SSE together), 0 = no limit\n"
+    "  --min-free-mb N  refuse new runs (and refuse to start) while the data dir's file\n"
+    "              system has less than N MB free (default 100; 0 = never)\n"
+    "  --log-level debug|info|warning|error   operator log on stderr (default info)\n"
     "  --listen    address to serve on (default 127.0.0.1:50051); only loopback addresses\n"
     "              until authentication is configured\n"
     "  --data-dir  where the SQLite job store and run files live (default ./granq-data)\n"
@@ -45,6 +53,7 @@ struct Options {
   std::string tokens;
   std::string tls_cert, tls_key;
   int64_t max_queued = 1000, max_running = 0, max_particles = 0, max_steps = 0;
+  int64_t max_streams_per_user = 64, max_streams = 1024, min_free_mb = 100;
   std::string listen = "127.0.0.1:50051";
   std::string data_dir = "granq-data";
   int workers = 0;
@@ -69,19 +78,36 @@ std::optional<Options> Parse(int argc, char** argv) {
       std::fputs(kUsage, stdout);
       std::exit(0);
     } else if (arg == "--max-queued-per-user" || arg == "--max-running-per-user" ||
-               arg == "--max-particles" || arg == "--max-steps") {
+               arg == "--max-particles" || arg == "--max-steps" ||
+               arg == "--max-streams-per-user" || arg == "--max-streams" ||
+               arg == "--min-free-mb") {
       const char* v = value();
       char* end = nullptr;
+      const bool small = arg == "--max-streams-per-user" || arg == "--max-streams";
+      const long long limit = small ? 1'000'000LL : 1'000'000'000'000LL;
       const long long k = v == nullptr ? -1 : std::strtoll(v, &end, 10);
-      if (v == nullptr || *end != '\0' || k < 0 || k > 1'000'000'000'000LL) {
-        std::fprintf(stderr, "granqd: %s = %s: must be an integer in [0, 10^12] (0 = no limit)\n",
-                     arg.c_str(), v == nullptr ? "" : v);
+      if (v == nullptr || *v == '\0' || *end != '\0' || k < 0 || k > limit) {
+        std::fprintf(stderr, "granqd: %s = %s: must be an integer in [0, %s] (0 = %s)\n",
+                     arg.c_str(), v == nullptr ? "" : v, small ? "10^6" : "10^12",
+                     arg == "--min-free-mb" ? "no floor" : "no limit");
         return std::nullopt;
       }
       if (arg == "--max-queued-per-user") o.max_queued = k;
       if (arg == "--max-running-per-user") o.max_running = k;
       if (arg == "--max-particles") o.max_particles = k;
       if (arg == "--max-steps") o.max_steps = k;
+      if (arg == "--max-streams-per-user") o.max_streams_per_user = k;
+      if (arg == "--max-streams") o.max_streams = k;
+      if (arg == "--min-free-mb") o.min_free_mb = k;
+    } else if (arg == "--log-level") {
+      const char* v = value();
+      const auto level = v == nullptr ? std::nullopt : granq::server::ParseLogLevel(v);
+      if (!level) {
+        std::fprintf(stderr, "granqd: --log-level = %s: must be debug, info, warning or error\n",
+                     v == nullptr ? "" : v);
+        return std::nullopt;
+      }
+      granq::server::SetLogLevel(*level);
     } else if (arg == "--listen" || arg == "--data-dir" || arg == "--workers" ||
                arg == "--tokens" || arg == "--tls-cert" || arg == "--tls-key" || arg == "--http") {
       const char* v = value();
@@ -152,7 +178,14 @@ int AddToken(int argc, char** argv) {
   bool admin = false;
   for (int i = 2; i < argc; ++i) {
     const std::string arg = argv[i];
-    if (arg == "--admin") {
+    if (arg == "-h" || arg == "--help") {
+      std::fputs(
+          "usage: granqd add-token USER [--admin] --tokens FILE\n"
+          "  appends USER's new token (its SHA-256) to FILE, created or kept at mode 0600,\n"
+          "  and prints the token once; SIGHUP makes a running granqd load it\n",
+          stdout);
+      return 0;
+    } else if (arg == "--admin") {
       admin = true;
     } else if (arg == "--tokens" && i + 1 < argc) {
       file = argv[++i];
@@ -203,6 +236,9 @@ int main(int argc, char** argv) {
         static_cast<int>(std::min<int64_t>(options->max_running, 1 << 30));
     manager_options.max_particles = options->max_particles;
     manager_options.max_steps = options->max_steps;
+    manager_options.max_streams_per_user = static_cast<int>(options->max_streams_per_user);
+    manager_options.max_streams = static_cast<int>(options->max_streams);
+    manager_options.min_free_bytes = options->min_free_mb * 1'000'000;
     granq::server::JobManager manager(manager_options);
     std::unique_ptr<granq::server::Authenticator> authenticator =
         options->tokens.empty() ? std::make_unique<granq::server::Authenticator>()
@@ -217,7 +253,11 @@ int main(int argc, char** argv) {
       std::string host = options->http.substr(0, colon);
       if (host.size() > 2 && host.front() == '[' && host.back() == ']')
         host = host.substr(1, host.size() - 2);
-      http = std::make_unique<granq::server::HttpServer>(manager, *authenticator, metrics);
+      // Room for every event stream the node allows, and as many threads for other requests.
+      const size_t http_threads =
+          options->max_streams > 0 ? static_cast<size_t>(options->max_streams) + 64 : 4096;
+      http = std::make_unique<granq::server::HttpServer>(manager, *authenticator, metrics,
+                                                         http_threads);
       std::string error;
       if (!http->Bind(host, std::atoi(options->http.c_str() + colon + 1), &error)) {
         std::fprintf(stderr, "granqd: %s\n", error.c_str());
@@ -242,19 +282,28 @@ int main(int argc, char** argv) {
     }
     builder.AddListeningPort(options->listen, credentials, &port);
     builder.RegisterService(&service);
-    builder.SetMaxReceiveMessageSize(64 << 20);  // a spec with 10^6 inline particles fits
+    // One daemon per port: without SO_REUSEPORT a second granqd fails to bind instead of
+    // taking half the connections.
+    builder.AddChannelArgument(GRPC_ARG_ALLOW_REUSEPORT, 0);
+    // The limits every client shares (granq/v1/wire_limits.h).
+    builder.SetMaxReceiveMessageSize(granq::v1::kMaxRequestBytes);
+    builder.SetMaxSendMessageSize(granq::v1::kMaxReplyBytes);
     std::unique_ptr<grpc::Server> server = builder.BuildAndStart();
     if (!server || port == 0) {
-      std::fprintf(stderr, "granqd: cannot listen on %s\n", options->listen.c_str());
+      granq::server::Log(granq::server::LogLevel::kError,
+                         "cannot listen on %s (is another granqd serving that port?)",
+                         options->listen.c_str());
       return 1;
     }
     manager.Start();
-    std::fprintf(stderr, "granqd: serving on %s (data dir %s, %d workers)\n",
-                 options->listen.c_str(), options->data_dir.c_str(), options->workers);
+    granq::server::Log(granq::server::LogLevel::kInfo,
+                       "serving on %s (data dir %s, %d workers, granq %s)", options->listen.c_str(),
+                       options->data_dir.c_str(), options->workers, GRANQ_VERSION);
     if (http) {
       http->Start();
-      std::fprintf(stderr, "granqd: HTTP (metrics, API, dashboard) on http://%s:%d/\n",
-                   options->http.substr(0, options->http.rfind(':')).c_str(), http->port());
+      granq::server::Log(granq::server::LogLevel::kInfo,
+                         "HTTP (metrics, API, dashboard) on http://%s:%d/",
+                         options->http.substr(0, options->http.rfind(':')).c_str(), http->port());
     }
 
     int signal_number = 0;
@@ -263,19 +312,26 @@ int main(int argc, char** argv) {
       if (signal_number != SIGHUP) break;
       if (!authenticator->enabled()) continue;
       const auto reloaded = authenticator->Reload();
-      std::fprintf(stderr, "granqd: SIGHUP: %s\n",
-                   reloaded.ok() ? "tokens reloaded" : reloaded.message.c_str());
+      if (reloaded.ok()) {
+        granq::server::Log(granq::server::LogLevel::kInfo, "SIGHUP: %zu token(s) loaded from %s",
+                           authenticator->size(), options->tokens.c_str());
+        service.TokensReloaded();  // streams of revoked tokens end now
+      } else {
+        granq::server::Log(granq::server::LogLevel::kWarning,
+                           "SIGHUP: tokens NOT reloaded, keeping the %zu loaded before: %s",
+                           authenticator->size(), reloaded.message.c_str());
+      }
     }
-    std::fprintf(stderr, "granqd: %s, shutting down\n",
-                 signal_number == SIGTERM ? "SIGTERM" : "SIGINT");
+    granq::server::Log(granq::server::LogLevel::kInfo, "%s: shutting down",
+                       signal_number == SIGTERM ? "SIGTERM" : "SIGINT");
     server->GetHealthCheckService()->SetServingStatus(false);
     if (http) http->Stop();
     manager.Shutdown();  // checkpoints and requeues running runs
     server->Shutdown(std::chrono::system_clock::now() + std::chrono::seconds(2));
-    std::fprintf(stderr, "granqd: stopped\n");
+    granq::server::Log(granq::server::LogLevel::kInfo, "stopped");
     return 0;
   } catch (const std::exception& e) {
-    std::fprintf(stderr, "granqd: %s\n", e.what());
+    granq::server::Log(granq::server::LogLevel::kError, "%s", e.what());
     return 1;
   }
 }

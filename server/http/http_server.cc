@@ -2,10 +2,18 @@
 
 #include <google/protobuf/util/json_util.h>
 #include <httplib.h>
+#include <sys/socket.h>
 
+#include <charconv>
 #include <chrono>
+#include <condition_variable>
 #include <cstdlib>
+#include <deque>
+#include <map>
+#include <mutex>
 #include <optional>
+#include <thread>
+#include <vector>
 
 #include "http/dashboard_assets.h"
 
@@ -103,27 +111,113 @@ void SendJson(httplib::Response& res, const google::protobuf::Message& message) 
   res.set_content(ToJson(message) + "\n", "application/json");
 }
 
-// A run as the JSON views show it: inline initial arrays (up to 3 x 10^7 numbers) left out.
-granq::v1::Run ForView(granq::v1::Run run) {
-  auto* initial = run.mutable_spec()->mutable_initial();
-  initial->clear_positions();
-  initial->clear_velocities();
-  initial->clear_angular_velocities();
-  return run;
-}
-
-// A non-negative integer parameter; nullopt (and an error) if malformed.
-std::optional<int64_t> ParseCount(const std::string& text, const char* field, Status* error) {
-  char* end = nullptr;
-  errno = 0;
-  const long long value = std::strtoll(text.c_str(), &end, 10);
-  if (text.empty() || *end != '\0' || errno != 0 || value < 0) {
-    *error = {StatusCode::kInvalidArgument,
-              std::string(field) + " = \"" + text + "\": must be an integer >= 0"};
+// An integer parameter in [0, max], all of `text` in decimal digits (so "%00", " 5" or "5x"
+// are refused); nullopt (and an error naming the field and the range) otherwise.
+std::optional<int64_t> ParseCount(const std::string& text, const char* field, int64_t max,
+                                  Status* error) {
+  int64_t value = -1;
+  const char* end = text.data() + text.size();
+  const auto [ptr, ec] = std::from_chars(text.data(), end, value);
+  if (text.empty() || ec != std::errc() || ptr != end || value < 0 || value > max) {
+    std::string message = field;
+    message += " = ";
+    if (text.size() <= 32) {
+      message += JsonString(text);
+    } else {
+      message += std::to_string(text.size());
+      message += " characters";
+    }
+    message += ": must be an integer in [0, " + std::to_string(max) + "]";
+    *error = {StatusCode::kInvalidArgument, std::move(message)};
     return std::nullopt;
   }
   return value;
 }
+
+// Connection threads for cpp-httplib, started as connections come and retired after 30 s idle.
+// An open event stream holds its thread for as long as it is open, so the pool grows with the
+// feeds (StreamSlots caps those) and leaves room for every other request: with a fixed pool,
+// 64 feeds took every thread and /metrics timed out.
+class ElasticThreadPool final : public httplib::TaskQueue {
+ public:
+  explicit ElasticThreadPool(size_t max_threads) : max_threads_(max_threads) {}
+  ~ElasticThreadPool() override { shutdown(); }
+
+  void enqueue(std::function<void()> job) override {
+    std::lock_guard lock(mutex_);
+    ReapLocked();
+    jobs_.push_back(std::move(job));
+    if (idle_ == 0 && threads_.size() < max_threads_) {
+      std::thread thread([this] { Work(); });
+      const auto id = thread.get_id();
+      threads_.emplace(id, std::move(thread));
+    }
+    changed_.notify_one();
+  }
+
+  void shutdown() override {
+    std::map<std::thread::id, std::thread> threads;
+    {
+      std::lock_guard lock(mutex_);
+      stopping_ = true;
+      threads.swap(threads_);
+    }
+    changed_.notify_all();
+    for (auto& [id, thread] : threads) thread.join();
+    std::lock_guard lock(mutex_);
+    ReapLocked();
+  }
+
+  size_t threads() {
+    std::lock_guard lock(mutex_);
+    return threads_.size();
+  }
+
+ private:
+  static constexpr size_t kKeptThreads = 8;
+
+  void Work() {
+    std::unique_lock lock(mutex_);
+    while (true) {
+      ++idle_;
+      const bool woken = changed_.wait_for(lock, std::chrono::seconds(30),
+                                           [this] { return stopping_ || !jobs_.empty(); });
+      --idle_;
+      if (!jobs_.empty()) {
+        auto job = std::move(jobs_.front());
+        jobs_.pop_front();
+        lock.unlock();
+        job();
+        lock.lock();
+        continue;
+      }
+      if (stopping_) return;
+      if (!woken && threads_.size() > kKeptThreads) {
+        // Retire: the next enqueue joins this thread (it cannot join itself).
+        const auto self = threads_.find(std::this_thread::get_id());
+        if (self != threads_.end()) {
+          retired_.push_back(std::move(self->second));
+          threads_.erase(self);
+        }
+        return;
+      }
+    }
+  }
+
+  void ReapLocked() {
+    for (auto& thread : retired_) thread.join();
+    retired_.clear();
+  }
+
+  const size_t max_threads_;
+  std::mutex mutex_;
+  std::condition_variable changed_;
+  std::deque<std::function<void()>> jobs_;
+  std::map<std::thread::id, std::thread> threads_;
+  std::vector<std::thread> retired_;
+  size_t idle_ = 0;
+  bool stopping_ = false;
+};
 
 // One embedded dashboard file, revalidated by its ETag (the bytes change only with granqd).
 void ServeAsset(const dashboard::Asset& asset, const httplib::Request& req,
@@ -143,13 +237,20 @@ void ServeAsset(const dashboard::Asset& asset, const httplib::Request& req,
 
 }  // namespace
 
-HttpServer::HttpServer(JobManager& manager, const Authenticator& authenticator, Metrics& metrics)
+HttpServer::HttpServer(JobManager& manager, const Authenticator& authenticator, Metrics& metrics,
+                       size_t max_threads)
     : manager_(manager),
       authenticator_(authenticator),
       metrics_(metrics),
       server_(std::make_unique<httplib::Server>()) {
-  // Each open event stream holds a worker: room for many dashboards.
-  server_->new_task_queue = [] { return new httplib::ThreadPool(64); };
+  // Each open event stream holds a thread: the pool grows with them, up to max_threads.
+  server_->new_task_queue = [max_threads] { return new ElasticThreadPool(max_threads); };
+  // SO_REUSEADDR only: httplib's default adds SO_REUSEPORT, which let a second granqd bind the
+  // same port and take half the connections.
+  server_->set_socket_options([](int socket) {
+    int yes = 1;
+    ::setsockopt(socket, SOL_SOCKET, SO_REUSEADDR, &yes, sizeof yes);
+  });
   server_->set_read_timeout(10, 0);
   server_->set_write_timeout(10, 0);
   server_->set_payload_max_length(1 << 16);  // GET only: no large bodies
@@ -241,7 +342,7 @@ void HttpServer::Routes() {
       request.set_state(state);
     }
     if (req.has_param("pageSize")) {
-      auto size = ParseCount(req.get_param_value("pageSize"), "pageSize", &error);
+      auto size = ParseCount(req.get_param_value("pageSize"), "pageSize", 1000, &error);
       if (!size) return SendError(res, error);
       if (*size < 1 || *size > 1000) {
         return SendError(res, {StatusCode::kInvalidArgument, "pageSize: must be in [1, 1000]"});
@@ -259,7 +360,6 @@ void HttpServer::Routes() {
     }
     auto result = manager_.List(request, owner);
     if (!result.ok()) return SendError(res, result.status);
-    for (auto& run : *result.value.mutable_runs()) run = ForView(std::move(run));
     SendJson(res, result.value);
   });
 
@@ -268,7 +368,7 @@ void HttpServer::Routes() {
                  auto caller = caller_of(req, res);
                  if (!caller) return;
                  auto run = run_for(*caller, req.matches[1], res);
-                 if (run) SendJson(res, ForView(std::move(*run)));
+                 if (run) SendJson(res, *run);
                });
 
   server_->Get(R"(/api/runs/([A-Za-z0-9_-]{1,64})/rdf)",
@@ -281,70 +381,83 @@ void HttpServer::Routes() {
                  SendJson(res, rdf.value);
                });
 
-  server_->Get(R"(/api/runs/([A-Za-z0-9_-]{1,64})/telemetry)", [this, caller_of, run_for](
-                                                                   const httplib::Request& req,
-                                                                   httplib::Response& res) {
-    auto caller = caller_of(req, res);
-    if (!caller) return;
-    const std::string run_id = req.matches[1];
-    if (!run_for(*caller, run_id, res)) return;
-    Status error = Status::Ok();
-    int64_t from = 0;
-    if (req.has_header("Last-Event-ID")) {
-      auto last = ParseCount(req.get_header_value("Last-Event-ID"), "Last-Event-ID", &error);
-      if (!last) return SendError(res, error);
-      from = *last + 1;
-    } else if (req.has_param("from")) {
-      auto first = ParseCount(req.get_param_value("from"), "from", &error);
-      if (!first) return SendError(res, error);
-      from = *first;
-    }
-    res.set_header("Cache-Control", "no-cache");
-    res.set_header("X-Accel-Buffering", "no");
-    res.set_chunked_content_provider(
-        "text/event-stream", [this, run_id, next = from](size_t, httplib::DataSink& sink) mutable {
-          manager_.hub().AddSubscriber(1);
-          struct Leave {
-            TelemetryHub& hub;
-            ~Leave() { hub.AddSubscriber(-1); }
-          } leave{manager_.hub()};
-          auto last_write = std::chrono::steady_clock::now();
-          auto write = [&](const std::string& text) {
-            last_write = std::chrono::steady_clock::now();
-            return sink.is_writable() && sink.write(text.data(), text.size());
-          };
-          if (!write("retry: 2000\n\n")) return false;
-          while (!stopping_) {
-            bool finished = false;
-            auto batch = manager_.ReadTelemetry(run_id, next, 256, std::chrono::milliseconds(250),
-                                                &finished);
-            if (!batch.ok()) return false;
-            for (const auto& sample : batch.value) {
-              if (sample.seq() != next) continue;  // never a duplicate, never out of order
-              if (!write("id: " + std::to_string(sample.seq()) +
-                         "\nevent: sample\ndata: " + ToJson(sample) + "\n\n")) {
-                return false;
+  server_->Get(
+      R"(/api/runs/([A-Za-z0-9_-]{1,64})/telemetry)",
+      [this, caller_of, run_for](const httplib::Request& req, httplib::Response& res) {
+        auto caller = caller_of(req, res);
+        if (!caller) return;
+        const std::string run_id = req.matches[1];
+        if (!run_for(*caller, run_id, res)) return;
+        Status error = Status::Ok();
+        int64_t from = 0;
+        if (req.has_header("Last-Event-ID")) {
+          auto last = ParseCount(req.get_header_value("Last-Event-ID"), "Last-Event-ID",
+                                 TelemetryHub::kMaxSeq - 1, &error);
+          if (!last) return SendError(res, error);
+          from = *last + 1;
+        } else if (req.has_param("from")) {
+          auto first =
+              ParseCount(req.get_param_value("from"), "from", TelemetryHub::kMaxSeq, &error);
+          if (!first) return SendError(res, error);
+          from = *first;
+        }
+        auto slot = manager_.streams().Acquire(caller->user);
+        if (!slot.ok()) return SendError(res, slot.status);
+        auto held = std::make_shared<StreamSlots::Slot>(std::move(slot.value));
+        res.set_header("Cache-Control", "no-cache");
+        res.set_header("X-Accel-Buffering", "no");
+        res.set_chunked_content_provider(
+            "text/event-stream",
+            [this, run_id, next = from, held, caller = *caller,
+             authorization = req.get_header_value("Authorization"),
+             generation = authenticator_.generation()](size_t, httplib::DataSink& sink) mutable {
+              auto last_write = std::chrono::steady_clock::now();
+              auto write = [&](const std::string& text) {
+                last_write = std::chrono::steady_clock::now();
+                return sink.is_writable() && sink.write(text.data(), text.size());
+              };
+              if (!write("retry: 2000\n\n")) return false;
+              while (!stopping_) {
+                // A reloaded tokens file: the feed's token must still name the same caller.
+                if (authenticator_.generation() != generation) {
+                  generation = authenticator_.generation();
+                  auto again = authenticator_.Authenticate(authorization);
+                  if (!again.ok() || !(again.value == caller)) {
+                    write(
+                        "event: error\ndata: {\"code\": \"UNAUTHENTICATED\", \"error\": "
+                        "\"the token of this feed was revoked\"}\n\n");
+                    sink.done();
+                    return true;
+                  }
+                }
+                TelemetryEnd end;
+                auto batch =
+                    manager_.ReadTelemetry(run_id, next, 256, std::chrono::milliseconds(250), &end);
+                if (!batch.ok()) return false;
+                for (const auto& sample : batch.value) {
+                  if (sample.seq() != next) continue;  // never a duplicate, never out of order
+                  if (!write("id: " + std::to_string(sample.seq()) +
+                             "\nevent: sample\ndata: " + ToJson(sample) + "\n\n")) {
+                    return false;
+                  }
+                  ++next;
+                }
+                if (end.ended) {
+                  // The run's final state, read with the same look that saw it end.
+                  write("event: end\ndata: {\"state\": \"" + granq::v1::RunState_Name(end.state) +
+                        "\", \"samples\": " + std::to_string(next) + "}\n\n");
+                  sink.done();
+                  return true;
+                }
+                // A comment line now and then keeps proxies and idle timeouts from closing us.
+                if (std::chrono::steady_clock::now() - last_write > std::chrono::seconds(5) &&
+                    !write(": keep-alive\n\n")) {
+                  return false;
+                }
               }
-              ++next;
-            }
-            if (finished) {
-              auto run = manager_.Get(run_id);
-              const std::string state =
-                  run.ok() ? granq::v1::RunState_Name(run.value.state()) : "UNKNOWN";
-              write("event: end\ndata: {\"state\": \"" + state +
-                    "\", \"samples\": " + std::to_string(next) + "}\n\n");
-              sink.done();
-              return true;
-            }
-            // A comment line now and then keeps proxies and idle timeouts from closing us.
-            if (std::chrono::steady_clock::now() - last_write > std::chrono::seconds(5) &&
-                !write(": keep-alive\n\n")) {
               return false;
-            }
-          }
-          return false;
-        });
-  });
+            });
+      });
 }
 
 }  // namespace granq::server

@@ -1,10 +1,10 @@
-// The HTTP side of granqd (issue 7), on cpp-httplib: Prometheus metrics, a JSON view of runs and
-// a Server-Sent Events feed of a run's telemetry. It reads the same JobManager (store and
+// The HTTP side of granqd (docs/service.md), on cpp-httplib: Prometheus metrics, a JSON view of
+// runs and a Server-Sent Events feed of a run's telemetry. It reads the same JobManager (store and
 // TelemetryHub) as the gRPC service and checks the same bearer tokens
 // ("Authorization: Bearer TOKEN"); without a tokens file every caller is the local user, and
 // granqd then serves HTTP on loopback only, as gRPC.
 //
-//   GET /                             the dashboard (issue 7; static, embedded: dashboard_assets.h)
+//   GET /                             the dashboard (static, embedded: dashboard_assets.h)
 //   GET /assets/NAME                  its scripts and styles (CSP: nothing from other origins)
 //   GET /metrics                      text format 0.0.4 (admins only when tokens are on)
 //   GET /api/runs[?state=&owner=&pageSize=&pageToken=]   ListRunsResponse as JSON
@@ -13,9 +13,12 @@
 //   GET /api/runs/ID/telemetry[?from=SEQ]   text/event-stream: one event per sample,
 //        "id: SEQ", "event: sample", "data: TelemetrySample JSON"; a reconnecting client sends
 //        Last-Event-ID and gets the samples after it, none twice, none missing; once the run
-//        has ended and every sample was sent, "event: end" with the run's state.
+//        has ended and every sample was sent, "event: end" with the run's final state. A feed
+//        counts against the caller's telemetry streams (429 past the limit); one whose token
+//        is revoked gets "event: error" and ends. Last-Event-ID and from are integers in
+//        [0, 2^53) (400 otherwise).
 // JSON is protobuf's canonical mapping (lowerCamel names; 64-bit integers as strings).
-// Errors: {"code": "...", "error": "..."} with 400, 401, 403, 404, 500 or 503.
+// Errors: {"code": "...", "error": "..."} with 400, 401, 403, 404, 409, 429, 500 or 503.
 #pragma once
 
 #include <atomic>
@@ -35,7 +38,9 @@ namespace granq::server {
 
 class HttpServer {
  public:
-  HttpServer(JobManager& manager, const Authenticator& authenticator, Metrics& metrics);
+  // max_threads: connections served at once (each open event stream holds one).
+  HttpServer(JobManager& manager, const Authenticator& authenticator, Metrics& metrics,
+             size_t max_threads = 1024);
   ~HttpServer();  // Stop()
 
   // Binds host:port (port 0 = any free port); false with a message if it cannot.

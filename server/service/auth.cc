@@ -4,6 +4,8 @@
 #include <sys/stat.h>
 #include <unistd.h>
 
+#include <cerrno>
+#include <cstring>
 #include <fstream>
 #include <random>
 #include <sstream>
@@ -38,6 +40,8 @@ std::map<std::string, Caller> Authenticator::Parse(const std::filesystem::path& 
   std::ifstream in(file);
   if (!in) throw std::runtime_error("cannot read tokens file " + file.string());
   std::map<std::string, Caller> table;
+  std::map<std::string, int> line_of_hash;
+  bool no_tokens = false;
   std::string line;
   int number = 0;
   while (std::getline(in, line)) {
@@ -48,8 +52,12 @@ std::map<std::string, Caller> Authenticator::Parse(const std::filesystem::path& 
     std::string user, role, hash, extra;
     if (!(fields >> user)) continue;  // blank or comment
     const std::string where = file.string() + ":" + std::to_string(number) + ": ";
+    if (user == "no-tokens" && !(fields >> role)) {
+      no_tokens = true;
+      continue;
+    }
     if (!(fields >> role >> hash) || (fields >> extra)) {
-      throw std::runtime_error(where + "expected USER ROLE SHA256HEX");
+      throw std::runtime_error(where + "expected USER ROLE SHA256HEX (or no-tokens alone)");
     }
     if (!ValidUser(user)) {
       throw std::runtime_error(where + "user '" + user +
@@ -61,7 +69,25 @@ std::map<std::string, Caller> Authenticator::Parse(const std::filesystem::path& 
     if (!ValidHash(hash)) {
       throw std::runtime_error(where + "SHA-256 must be 64 lower-case hex digits");
     }
+    if (const auto seen = line_of_hash.find(hash); seen != line_of_hash.end()) {
+      const Caller& first = table[hash];
+      throw std::runtime_error(where + "the same token hash as line " +
+                               std::to_string(seen->second) + " (" + first.user + " " +
+                               (first.admin ? "admin" : "user") + " there, " + user + " " + role +
+                               " here); a token must be listed once");
+    }
+    line_of_hash[hash] = number;
     table[hash] = Caller{user, role == "admin"};
+  }
+  if (no_tokens && !table.empty()) {
+    throw std::runtime_error(file.string() + ": says no-tokens but lists " +
+                             std::to_string(table.size()) + " token(s)");
+  }
+  if (!no_tokens && table.empty()) {
+    throw std::runtime_error(file.string() +
+                             " lists no tokens (an emptied or truncated file?): add one with "
+                             "`granqd add-token USER --tokens FILE`, or write the line no-tokens "
+                             "to let nobody in on purpose");
   }
   return table;
 }
@@ -73,11 +99,19 @@ Status Authenticator::Reload() {
   try {
     auto table = Parse(tokens_file_);
     std::lock_guard lock(mutex_);
-    by_hash_ = std::move(table);
+    if (table != by_hash_) {
+      by_hash_ = std::move(table);
+      ++generation_;
+    }
     return Status::Ok();
   } catch (const std::exception& e) {
     return {StatusCode::kInvalidArgument, e.what()};
   }
+}
+
+size_t Authenticator::size() const {
+  std::lock_guard lock(mutex_);
+  return by_hash_.size();
 }
 
 Result<Caller> Authenticator::Authenticate(const std::string& authorization) const {
@@ -109,9 +143,27 @@ std::string Authenticator::AddToken(const std::filesystem::path& tokens_file,
     token += kHex[byte >> 4];
     token += kHex[byte & 15];
   }
-  // Owner-only permissions: the file names who may use the node.
-  const int fd = ::open(tokens_file.c_str(), O_WRONLY | O_CREAT | O_APPEND | O_CLOEXEC, 0600);
-  if (fd < 0) throw std::runtime_error("cannot write tokens file " + tokens_file.string());
+  // Owner-only permissions: the file names who may use the node. Never through a link, which
+  // could point the hash (and the mode change) at a file of someone else's choosing.
+  struct stat link {};
+  if (::lstat(tokens_file.c_str(), &link) == 0 && !S_ISREG(link.st_mode)) {
+    throw std::runtime_error(
+        "tokens file " + tokens_file.string() +
+        (S_ISLNK(link.st_mode) ? " is a symbolic link" : " is not a regular file") +
+        "; refusing to write through it");
+  }
+  const int fd =
+      ::open(tokens_file.c_str(), O_WRONLY | O_CREAT | O_APPEND | O_CLOEXEC | O_NOFOLLOW, 0600);
+  if (fd < 0) {
+    throw std::runtime_error("cannot write tokens file " + tokens_file.string() + ": " +
+                             std::strerror(errno));
+  }
+  struct stat opened {};
+  if (::fstat(fd, &opened) != 0 || !S_ISREG(opened.st_mode) || ::fchmod(fd, 0600) != 0) {
+    ::close(fd);
+    throw std::runtime_error("tokens file " + tokens_file.string() +
+                             ": not a regular file, or its mode cannot be set to 0600");
+  }
   const std::string line = user + " " + (admin ? "admin" : "user") + " " + Sha256Hex(token) + "\n";
   const bool ok = ::write(fd, line.data(), line.size()) == static_cast<ssize_t>(line.size()) &&
                   ::fsync(fd) == 0;

@@ -4,10 +4,21 @@
 
 namespace granq::server {
 
-void FairQueue::Push(const std::string& owner, const std::string& run_id) {
+bool FairQueue::Push(const std::string& owner, const std::string& run_id) {
+  if (!queued_.insert(run_id).second) return false;
   auto& runs = by_owner_[owner];
   if (runs.empty()) turns_.push_back(owner);
   runs.push_back(run_id);
+  return true;
+}
+
+bool FairQueue::PushFront(const std::string& owner, const std::string& run_id) {
+  if (!queued_.insert(run_id).second) return false;
+  auto& runs = by_owner_[owner];
+  if (!runs.empty()) turns_.erase(std::find(turns_.begin(), turns_.end(), owner));
+  turns_.push_front(owner);
+  runs.push_front(run_id);
+  return true;
 }
 
 std::optional<std::string> FairQueue::Pop(
@@ -19,6 +30,7 @@ std::optional<std::string> FairQueue::Pop(
     auto& runs = by_owner_[owner];
     std::string run_id = runs.front();
     runs.pop_front();
+    queued_.erase(run_id);
     if (runs.empty()) {
       by_owner_.erase(owner);
     } else {
@@ -36,6 +48,7 @@ bool FairQueue::Remove(const std::string& owner, const std::string& run_id) {
   const auto found = std::find(runs.begin(), runs.end(), run_id);
   if (found == runs.end()) return false;
   runs.erase(found);
+  queued_.erase(run_id);
   if (runs.empty()) {
     by_owner_.erase(it);
     turns_.erase(std::find(turns_.begin(), turns_.end(), owner));

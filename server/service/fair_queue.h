@@ -1,7 +1,8 @@
 // The queue of runs waiting for a worker, fair across users (issue 5): users with queued work
 // take turns (round-robin), each user's own runs go in submission order, and a user already at
 // the running limit is passed over. So one user's 500 queued runs and another's single run both
-// progress. Not thread-safe: JobManager holds its lock around every call.
+// progress. A run is queued at most once. Not thread-safe: JobManager holds its lock around
+// every call.
 #pragma once
 
 #include <cstddef>
@@ -9,13 +10,18 @@
 #include <functional>
 #include <map>
 #include <optional>
+#include <set>
 #include <string>
 
 namespace granq::server {
 
 class FairQueue {
  public:
-  void Push(const std::string& owner, const std::string& run_id);
+  // Appends to the owner's runs; false (and nothing changes) if the run is queued already.
+  bool Push(const std::string& owner, const std::string& run_id);
+  // Puts a run that could not start back where it was: first of its owner's runs, and the
+  // owner first in turn. False if the run is queued already.
+  bool PushFront(const std::string& owner, const std::string& run_id);
   // The next run of the first user in turn for whom `may_start(owner)` holds; that user goes
   // to the back of the turn order. nullopt if no one may start.
   std::optional<std::string> Pop(const std::function<bool(const std::string&)>& may_start);
@@ -33,6 +39,7 @@ class FairQueue {
  private:
   std::map<std::string, std::deque<std::string>> by_owner_;
   std::deque<std::string> turns_;  // owners with queued runs, next first
+  std::set<std::string> queued_;   // every run id above
 };
 
 }  // namespace granq::server

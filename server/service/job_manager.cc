@@ -3,18 +3,20 @@
 #include <google/protobuf/util/time_util.h>
 
 #include <algorithm>
+#include <cerrno>
 #include <cinttypes>
 #include <cmath>
 #include <cstdio>
 #include <limits>
 #include <map>
 #include <random>
+#include <system_error>
 
 #include "granq/error.h"
 #include "granq/io/output_directory.h"
 #include "granq/simulation.h"
+#include "service/log.h"
 #include "service/proto_convert.h"
-#include "service/store_writer.h"
 #include "spec/convert.h"
 #include "spec/validate.h"
 
@@ -51,15 +53,43 @@ Status NotFound(const std::string& run_id) {
   return {StatusCode::kNotFound, "no run with id '" + run_id + "'"};
 }
 
+// request_id: 1..64 characters of [A-Za-z0-9._:-] (a UUID fits).
+bool ValidRequestId(const std::string& id) {
+  if (id.empty() || id.size() > 64) return false;
+  for (unsigned char c : id) {
+    if (!std::isalnum(c) && c != '.' && c != '_' && c != ':' && c != '-') return false;
+  }
+  return true;
+}
+
+// What a run error says to its owner: a store error without its SQL.
+std::string RunError(const std::exception& e) {
+  if (const auto* store = dynamic_cast<const StoreError*>(&e); store && store->sqlite_code() != 0) {
+    return "job database error: " + store->reason();
+  }
+  return e.what();
+}
+
+const char* MethodName(granq::v1::CoulombMethod method) {
+  switch (method) {
+    case granq::v1::EWALD:
+      return "EWALD";
+    case granq::v1::PPPM:
+      return "PPPM";
+    default:
+      return "MINIMUM_IMAGE";
+  }
+}
+
 // Outputs of one run: telemetry batched into the store and published live, g(r), snapshots
 // and checkpoints as files under the run's directory indexed in the store. The simulation
 // thread only converts and publishes; every store commit and file write runs in order on the
-// run's StoreWriter (issue 6: the service must not slow the run down).
+// run's StoreWriter, which waits out storage failures (the run pauses) per `policy`.
 class StoreSink final : public granq::RunSink {
  public:
   StoreSink(JobStore& store, TelemetryHub& hub, Run& run, const granq::SimulationConfig& config,
             fs::path data_dir, fs::path run_dir, RunControl& control, RunRates& rates,
-            std::chrono::seconds checkpoint_interval)
+            std::chrono::seconds checkpoint_interval, const RetryPolicy& policy)
       : store_(store),
         hub_(hub),
         run_(run),
@@ -71,7 +101,8 @@ class StoreSink final : public granq::RunSink {
         rates_(rates),
         checkpoint_interval_(checkpoint_interval),
         stored_(store.TelemetryCount(run.id())),
-        snapshots_(static_cast<int>(store.ListArtifacts(run.id(), "snapshot").size())) {
+        snapshots_(static_cast<int>(store.ListArtifacts(run.id(), "snapshot").size())),
+        writer_(16, policy) {
     last_flush_ = last_checkpoint_ = std::chrono::steady_clock::now();
     for (const auto& a : store.ListArtifacts(run.id(), "snapshot"))
       snapshot_index_of_step_[a.step] = a.index;
@@ -125,7 +156,8 @@ class StoreSink final : public granq::RunSink {
   void OnCheckpoint(int64_t step, const std::string& bytes) override {
     PostFlush();  // the telemetry a checkpoint claims is stored before the checkpoint
     // A new file per step, recorded in the store before the previous one goes: a crash at any
-    // point leaves the store naming a complete file whose checksum matches.
+    // point leaves the store naming a complete file whose checksum matches (and at most one
+    // unrecorded file, which the next start removes).
     char name[48];
     std::snprintf(name, sizeof name, "checkpoint-%012lld.bin", static_cast<long long>(step));
     writer_.Post([this, name = std::string(name), bytes, step, time = run_.time()] {
@@ -139,6 +171,12 @@ class StoreSink final : public granq::RunSink {
         std::error_code ignored;
         fs::remove(data_dir_ / previous->path, ignored);
       }
+      // Checkpoints can come every few milliseconds: one INFO line a minute, the rest DEBUG.
+      const auto now = std::chrono::steady_clock::now();
+      const bool info = now - last_checkpoint_log_ >= std::chrono::minutes(1);
+      if (info) last_checkpoint_log_ = now;
+      Log(info ? LogLevel::kInfo : LogLevel::kDebug, "run %s checkpointed at step %lld (%s)",
+          run_id_.c_str(), static_cast<long long>(step), name.c_str());
     });
     last_checkpoint_ = std::chrono::steady_clock::now();
   }
@@ -149,6 +187,7 @@ class StoreSink final : public granq::RunSink {
       if (known == warning) return;
     }
     run_.add_warnings(warning);
+    Log(LogLevel::kInfo, "run %s warning: %s", run_id_.c_str(), warning.c_str());
     writer_.Post([this, copy = run_] { store_.UpdateRun(copy); });
   }
 
@@ -179,21 +218,19 @@ class StoreSink final : public granq::RunSink {
     rate_collisions_ = sample.collisions;
   }
 
-  // Queues the pending telemetry batch and the run's progress fields as one write.
+  // Queues the pending telemetry batch and the run's progress fields as one transaction.
   void PostFlush() {
     stored_ += static_cast<int64_t>(batch_.size());
     run_.set_telemetry_samples(stored_);
-    writer_.Post([this, batch = std::move(batch_), copy = run_] {
-      if (!batch.empty()) store_.AppendTelemetry(run_id_, batch);
-      store_.UpdateRun(copy);
-    });
+    writer_.Post(
+        [this, batch = std::move(batch_), copy = run_] { store_.RecordProgress(copy, batch); });
     batch_.clear();
     last_flush_ = std::chrono::steady_clock::now();
   }
 
   JobStore& store_;
   TelemetryHub& hub_;
-  Run& run_;  // updated by the simulation thread only; tasks get copies
+  Run& run_;  // updated by the simulation thread only; tasks get copies (no spec: small)
   const std::string run_id_;
   const granq::SimulationConfig& config_;
   fs::path data_dir_, run_dir_;
@@ -208,16 +245,44 @@ class StoreSink final : public granq::RunSink {
   std::map<int64_t, int> snapshot_index_of_step_;
   std::vector<granq::v1::TelemetrySample> batch_;
   std::chrono::steady_clock::time_point last_flush_, last_checkpoint_;
+  std::chrono::steady_clock::time_point last_checkpoint_log_{};  // writer thread only
   // Last member: destroyed (drained and joined) first, while the members its tasks use live.
   StoreWriter writer_;
 };
 
 }  // namespace
 
-JobManager::JobManager(ManagerOptions options) : options_(std::move(options)) {
-  fs::create_directories(options_.data_dir / "runs");
-  store_ = JobStore::Open(options_.data_dir / "granq.sqlite3");
-  Recover();
+JobManager::JobManager(ManagerOptions options)
+    : options_(std::move(options)),
+      lock_((fs::create_directories(options_.data_dir), options_.data_dir)),
+      streams_(options_.max_streams_per_user, options_.max_streams) {
+  if (options_.min_free_bytes > 0) {
+    const int64_t free = FreeBytes(options_.data_dir);
+    if (free >= 0 && free < options_.min_free_bytes) {
+      throw std::runtime_error("cannot start: " + DescribeFreeSpace(options_.data_dir) +
+                               ", below the floor of " +
+                               std::to_string(options_.min_free_bytes / 1'000'000) +
+                               " MB (--min-free-mb); free some space, or lower the floor");
+    }
+  }
+  try {
+    fs::create_directories(options_.data_dir / "runs");
+    store_ = JobStore::Open(options_.data_dir / "granq.sqlite3");
+    const auto removed = RemoveUnrecordedFiles(options_.data_dir, *store_);
+    if (!removed.empty()) {
+      std::string list;
+      for (size_t k = 0; k < removed.size() && k < 20; ++k) list += (k ? ", " : "") + removed[k];
+      if (removed.size() > 20) list += ", ... (" + std::to_string(removed.size() - 20) + " more)";
+      Log(LogLevel::kWarning,
+          "removed %zu file(s) under runs/ that the job database does not name "
+          "(left by a crash): %s",
+          removed.size(), list.c_str());
+    }
+    Recover();
+  } catch (const std::exception& e) {
+    if (auto reason = StorageFailure(e)) throw std::runtime_error("cannot start: " + *reason);
+    throw;
+  }
 }
 
 JobManager::~JobManager() { Shutdown(); }
@@ -226,19 +291,73 @@ fs::path JobManager::RunDir(const std::string& run_id) const {
   return options_.data_dir / "runs" / run_id;
 }
 
-void JobManager::Recover() {
-  // Runs a crash left RUNNING resume first (from their checkpoint, in Execute), then the queue.
-  for (const auto& state : {granq::v1::RUNNING, granq::v1::QUEUED}) {
-    for (auto& run : store_->RunsInState(state)) {
-      if (state == granq::v1::RUNNING) {
-        run.set_state(granq::v1::QUEUED);
-        run.add_warnings(
-            "granqd restarted while this run was running; resumed from its last "
-            "checkpoint");
-        store_->UpdateRun(run);
-      }
-      queue_.Push(run.owner(), run.id());
+std::optional<std::string> JobManager::StorageFailure(const std::exception& e) const {
+  std::string what;
+  if (const auto* store = dynamic_cast<const StoreError*>(&e)) {
+    if (!store->storage_failure()) return std::nullopt;
+    what = "cannot write the job database " + (options_.data_dir / "granq.sqlite3").string() +
+           ": " + store->reason();
+  } else if (dynamic_cast<const granq::IoError*>(&e) != nullptr) {
+    what = e.what();  // "cannot write PATH: No space left on device"
+  } else if (const auto* file = dynamic_cast<const fs::filesystem_error*>(&e)) {
+    const int code = file->code().value();
+    if (file->code().category() != std::generic_category() &&
+        file->code().category() != std::system_category()) {
+      return std::nullopt;
     }
+    if (code != ENOSPC && code != EDQUOT && code != EIO && code != EROFS && code != ENOMEM) {
+      return std::nullopt;
+    }
+    what = std::string("cannot write ") + file->path1().string() + ": " + file->code().message();
+  } else {
+    return std::nullopt;
+  }
+  return what + "; " + DescribeFreeSpace(options_.data_dir);
+}
+
+RetryPolicy JobManager::PolicyFor(const std::string& run_id, Active& active) {
+  RetryPolicy policy;
+  policy.classify = [this](const std::exception& e) { return StorageFailure(e); };
+  policy.on_pause = [this, run_id](const std::string& reason) {
+    Log(LogLevel::kWarning, "run %s paused: %s; it resumes once writes succeed", run_id.c_str(),
+        reason.c_str());
+    std::lock_guard lock(mutex_);
+    paused_[run_id] = reason + "; the run resumes by itself once writes succeed";
+  };
+  policy.on_resume = [this, run_id] {
+    Log(LogLevel::kInfo, "run %s resumed: its writes succeed again", run_id.c_str());
+    {
+      std::lock_guard lock(mutex_);
+      paused_.erase(run_id);
+      starts_blocked_until_ = {};  // the store writes again: queued runs may start
+      starts_blocked_ = false;
+    }
+    queue_changed_.notify_all();
+  };
+  policy.abandoned = [&active] { return active.abandon_writes.load(); };
+  return policy;
+}
+
+void JobManager::Recover() {
+  // Runs a crash left RUNNING resume first (from their checkpoint, in Execute), then the queue,
+  // each in submission order, each once.
+  const auto interrupted = store_->RunsInState(granq::v1::RUNNING);
+  const auto queued = store_->RunsInState(granq::v1::QUEUED);
+  for (auto run : interrupted) {
+    run.clear_spec();
+    run.set_state(granq::v1::QUEUED);
+    run.add_warnings(
+        "granqd restarted while this run was running; resumed from its last "
+        "checkpoint");
+    store_->UpdateRun(run);
+    queue_.Push(run.owner(), run.id());
+    Log(LogLevel::kInfo, "run %s (owner %s) was running when granqd stopped: queued to resume",
+        run.id().c_str(), run.owner().c_str());
+  }
+  for (const auto& run : queued) queue_.Push(run.owner(), run.id());
+  if (!interrupted.empty() || !queued.empty()) {
+    Log(LogLevel::kInfo, "recovered %zu interrupted and %zu queued run(s)", interrupted.size(),
+        queued.size());
   }
 }
 
@@ -256,7 +375,10 @@ void JobManager::Shutdown() {
     std::lock_guard lock(mutex_);
     if (!started_) return;
     stopping_ = true;
-    for (auto& [id, active] : active_) active->control.suspend = true;
+    for (auto& [id, active] : active_) {
+      active->control.suspend = true;
+      active->abandon_writes = true;  // a paused run must not hold up the shutdown
+    }
   }
   queue_changed_.notify_all();
   for (auto& w : workers_) w.join();
@@ -266,26 +388,45 @@ void JobManager::Shutdown() {
 }
 
 Result<Run> JobManager::Submit(const granq::v1::RunSpec& submitted, const std::string& owner,
+                               const std::string& request_id,
                                const std::function<bool(const std::string&)>& may_read) {
-  granq::v1::RunSpec spec = submitted;
-  if (const auto errors = granq::spec::ValidateRunSpec(spec); !errors.empty()) {
+  if (!request_id.empty() && !ValidRequestId(request_id)) {
+    return Status{StatusCode::kInvalidArgument,
+                  "request_id: 1 to 64 characters of letters, digits, '.', '_', ':', '-' (a "
+                  "UUID, say), or empty"};
+  }
+  if (const auto errors = granq::spec::ValidateRunSpec(submitted); !errors.empty()) {
     return Status{StatusCode::kInvalidArgument, granq::JoinMessages(errors)};
   }
+  // The idempotency key: a retry of a submit that was stored returns that run.
+  std::optional<SubmitKey> key;
+  if (!request_id.empty()) {
+    key = SubmitKey{request_id, Sha256Hex(submitted.SerializeAsString())};
+    auto earlier = store_->FindSubmit(owner, request_id);
+    if (earlier) {
+      if (earlier->request_sha256 != key->request_sha256) {
+        return Status{StatusCode::kInvalidArgument,
+                      "request_id: '" + request_id + "' was used for run " + earlier->run_id +
+                          " with a different spec; use a new request_id for a new run"};
+      }
+      return Get(earlier->run_id);
+    }
+  }
   // Quotas of this node.
-  if (options_.max_particles > 0 && spec.particles() > options_.max_particles) {
+  if (options_.max_particles > 0 && submitted.particles() > options_.max_particles) {
     return Status{StatusCode::kResourceExhausted,
-                  "particles = " + std::to_string(spec.particles()) +
+                  "particles = " + std::to_string(submitted.particles()) +
                       ": this node allows at most " + std::to_string(options_.max_particles) +
                       " per run"};
   }
   if (options_.max_steps > 0 &&
-      (!spec.stop().has_steps() || spec.stop().steps() > options_.max_steps)) {
-    return Status{StatusCode::kResourceExhausted,
-                  "stop.steps" +
-                      (spec.stop().has_steps() ? " = " + std::to_string(spec.stop().steps())
-                                               : std::string(" (unset)")) +
-                      ": this node allows at most " + std::to_string(options_.max_steps) +
-                      " steps per run"};
+      (!submitted.stop().has_steps() || submitted.stop().steps() > options_.max_steps)) {
+    return Status{
+        StatusCode::kResourceExhausted,
+        "stop.steps" +
+            (submitted.stop().has_steps() ? " = " + std::to_string(submitted.stop().steps())
+                                          : std::string(" (unset)")) +
+            ": this node allows at most " + std::to_string(options_.max_steps) + " steps per run"};
   }
   {
     std::lock_guard lock(mutex_);
@@ -296,6 +437,24 @@ Result<Run> JobManager::Submit(const granq::v1::RunSpec& submitted, const std::s
                         " queued runs, the limit of this node (max queued runs per user " +
                         std::to_string(options_.max_queued_per_user) + ")"};
     }
+  }
+  if (options_.min_free_bytes > 0) {
+    const int64_t free = FreeBytes(options_.data_dir);
+    if (free >= 0 && free < options_.min_free_bytes) {
+      return Status{StatusCode::kResourceExhausted,
+                    "new runs are refused: " + DescribeFreeSpace(options_.data_dir) +
+                        ", below this node's floor of " +
+                        std::to_string(options_.min_free_bytes / 1'000'000) +
+                        " MB (--min-free-mb)"};
+    }
+  }
+  // The defaults are applied to the spec without its inline arrays (moved aside, not copied).
+  granq::v1::RunSpec spec;
+  granq::v1::InitialState arrays;
+  {
+    granq::v1::RunSpec basic = submitted;  // the one copy of the request
+    if (basic.has_initial()) SwapInlineArrays(basic.mutable_initial(), &arrays);
+    spec = granq::spec::ApplyDefaults(basic);
   }
   // Continuing another run: its snapshot becomes this run's initial state, kept as a file of
   // this run (the stored spec keeps the fromRun reference, not 10^6 positions).
@@ -308,45 +467,88 @@ Result<Run> JobManager::Submit(const granq::v1::RunSpec& submitted, const std::s
     }
     if (Status s = ResolveFromRun(*this, &spec, &initial_xyz); !s.ok()) return s;
   }
+  if (HasInlineArrays(arrays)) SwapInlineArrays(&arrays, spec.mutable_initial());
   Run run;
+  run.set_id(NewRunId());
   run.set_owner(owner);
   run.set_state(granq::v1::QUEUED);
-  *run.mutable_spec() = granq::spec::ApplyDefaults(spec);
   *run.mutable_submit_time() = Now();
-  for (int attempt = 0;; ++attempt) {
-    run.set_id(NewRunId());
-    try {
-      store_->InsertRun(run);  // durable before we answer
-      break;
-    } catch (const StoreError& e) {
-      if (attempt >= 3) return Status{StatusCode::kInternal, e.what()};
+  const std::string name = spec.name();
+  const int64_t particles = spec.particles();
+  const auto method = spec.coulomb().method();
+  run.mutable_spec()->Swap(&spec);
+  // The initial file goes first, so that the run never exists without it; a crash before the
+  // insert leaves a file the next start removes.
+  std::optional<Artifact> initial;
+  const auto storage_error = [&](const std::exception& e) {
+    if (auto reason = StorageFailure(e)) {
+      Log(LogLevel::kWarning, "submit by %s refused: %s", owner.c_str(), reason->c_str());
+      return Status{StatusCode::kResourceExhausted, "cannot store the run: " + *reason};
     }
-  }
+    Log(LogLevel::kError, "submit by %s failed: %s", owner.c_str(), e.what());
+    return Status{StatusCode::kInternal, "cannot store the run: " + RunError(e)};
+  };
   if (!initial_xyz.empty()) {
     try {
       fs::create_directories(RunDir(run.id()));
       const fs::path file = RunDir(run.id()) / "initial.xyz";
       granq::WriteFileAtomically(file, initial_xyz);
-      store_->PutArtifact({run.id(), "initial", 0, 0, 0.0, run.spec().particles(),
-                           fs::relative(file, options_.data_dir),
-                           static_cast<int64_t>(initial_xyz.size()), Sha256Hex(initial_xyz)});
+      initial = Artifact{run.id(),
+                         "initial",
+                         0,
+                         0,
+                         0.0,
+                         particles,
+                         fs::relative(file, options_.data_dir),
+                         static_cast<int64_t>(initial_xyz.size()),
+                         Sha256Hex(initial_xyz)};
     } catch (const std::exception& e) {
-      Finish(run, granq::v1::FAILED, std::string("cannot store the initial state: ") + e.what());
-      return Status{StatusCode::kInternal, e.what()};
+      return storage_error(e);
     }
   }
+  const std::string run_id = run.id();
+  InsertOutcome outcome;
+  try {
+    outcome = store_->InsertRun(std::move(run), key ? &*key : nullptr,
+                                initial ? &*initial : nullptr);  // durable before we answer
+  } catch (const std::exception& e) {
+    std::error_code ignored;
+    if (initial) fs::remove_all(RunDir(run_id), ignored);
+    return storage_error(e);
+  }
+  if (!outcome.inserted) {
+    // The same key was stored by a concurrent submit since we looked.
+    std::error_code ignored;
+    if (initial) fs::remove_all(RunDir(run_id), ignored);
+    if (outcome.request_sha256 != key->request_sha256) {
+      return Status{StatusCode::kInvalidArgument,
+                    "request_id: '" + request_id + "' was used for run " + outcome.run_id +
+                        " with a different spec; use a new request_id for a new run"};
+    }
+    return Get(outcome.run_id);
+  }
+  auto reply = Get(run_id);  // as committed: QUEUED, before a worker can take it
   {
     std::lock_guard lock(mutex_);
-    queue_.Push(owner, run.id());
+    queue_.Push(owner, run_id);
   }
   queue_changed_.notify_one();
+  Log(LogLevel::kInfo, "run %s submitted by %s: \"%s\", N = %lld, %s%s", run_id.c_str(),
+      owner.c_str(), name.c_str(), static_cast<long long>(particles), MethodName(method),
+      request_id.empty() ? "" : (", request " + request_id).c_str());
+  return reply;
+}
+
+Run JobManager::WithOverlay(Run run) const {
+  std::lock_guard lock(mutex_);
+  if (auto it = paused_.find(run.id()); it != paused_.end()) run.set_pause_reason(it->second);
   return run;
 }
 
-Result<Run> JobManager::Get(const std::string& run_id) const {
-  auto run = store_->GetRun(run_id);
+Result<Run> JobManager::Get(const std::string& run_id, RunView view) const {
+  auto run = store_->GetRun(run_id, view);
   if (!run) return NotFound(run_id);
-  return *run;
+  return WithOverlay(std::move(*run));
 }
 
 Result<granq::v1::ListRunsResponse> JobManager::List(
@@ -359,6 +561,11 @@ Result<granq::v1::ListRunsResponse> JobManager::List(
     return Status{StatusCode::kInvalidArgument,
                   "state = " + std::to_string(request.state()) + ": unknown run state"};
   }
+  if (request.page_token().size() > 32) {
+    return Status{StatusCode::kInvalidArgument,
+                  "page_token: at most 32 characters (pass the next_page_token of the previous "
+                  "page)"};
+  }
   ListQuery query;
   query.owner = owner;
   query.state = request.state();
@@ -367,15 +574,18 @@ Result<granq::v1::ListRunsResponse> JobManager::List(
   granq::v1::ListRunsResponse response;
   try {
     std::string next;
-    for (auto& run : store_->ListRuns(query, &next)) *response.add_runs() = std::move(run);
+    for (auto& run : store_->ListRuns(query, &next)) {
+      *response.add_runs() = WithOverlay(std::move(run));
+    }
     response.set_next_page_token(next);
   } catch (const StoreError& e) {
+    if (e.sqlite_code() != 0) return Status{StatusCode::kInternal, RunError(e)};
     return Status{StatusCode::kInvalidArgument, e.what()};
   }
   return response;
 }
 
-Result<Run> JobManager::Cancel(const std::string& run_id) {
+Result<Run> JobManager::Cancel(const std::string& run_id, const std::string& by) {
   std::unique_lock lock(mutex_);
   auto run = store_->GetRun(run_id);
   if (!run) return NotFound(run_id);
@@ -385,15 +595,29 @@ Result<Run> JobManager::Cancel(const std::string& run_id) {
         "run " + run_id + " has already ended (" + granq::v1::RunState_Name(run->state()) + ")"};
   }
   if (auto it = active_.find(run_id); it != active_.end()) {
+    it->second->cancelled_by = by;
     it->second->control.cancel = true;  // the worker ends it within one step
+    Log(LogLevel::kInfo, "run %s: cancel requested by %s (running)", run_id.c_str(), by.c_str());
     return *run;
   }
+  // Recorded first: a store that cannot write leaves the run queued, in its place.
+  Run cancelled = *run;
+  cancelled.set_state(granq::v1::CANCELLED);
+  *cancelled.mutable_finish_time() = Now();
+  try {
+    store_->UpdateRun(cancelled);
+  } catch (const std::exception& e) {
+    if (auto reason = StorageFailure(e)) {
+      return Status{StatusCode::kUnavailable, "cannot record the cancellation: " + *reason};
+    }
+    throw;
+  }
   queue_.Remove(run->owner(), run_id);
-  run->set_state(granq::v1::CANCELLED);
-  *run->mutable_finish_time() = Now();
-  store_->UpdateRun(*run);
+  lock.unlock();
   hub_.Close(run_id);
-  return *run;
+  Log(LogLevel::kInfo, "run %s finished CANCELLED (cancelled by %s while queued)", run_id.c_str(),
+      by.c_str());
+  return WithOverlay(std::move(cancelled));
 }
 
 Result<granq::v1::RadialDistribution> JobManager::GetRdf(const std::string& run_id) const {
@@ -412,7 +636,7 @@ Result<granq::v1::RadialDistribution> JobManager::GetRdf(const std::string& run_
 
 Result<granq::v1::ListSnapshotsResponse> JobManager::ListSnapshots(
     const std::string& run_id) const {
-  if (!store_->GetRun(run_id)) return NotFound(run_id);
+  if (!store_->GetRunState(run_id)) return NotFound(run_id);
   granq::v1::ListSnapshotsResponse response;
   for (const auto& a : store_->ListArtifacts(run_id, "snapshot")) {
     auto* info = response.add_snapshots();
@@ -426,7 +650,7 @@ Result<granq::v1::ListSnapshotsResponse> JobManager::ListSnapshots(
 
 Result<granq::v1::SnapshotChunk> JobManager::SnapshotHeader(const std::string& run_id, int index,
                                                             std::string* xyz) const {
-  if (!store_->GetRun(run_id)) return NotFound(run_id);
+  if (!store_->GetRunState(run_id)) return NotFound(run_id);
   const auto all = store_->ListArtifacts(run_id, "snapshot");
   if (all.empty()) {
     return Status{StatusCode::kFailedPrecondition, "run " + run_id + " has no snapshot yet"};
@@ -458,14 +682,15 @@ Result<granq::v1::SnapshotChunk> JobManager::SnapshotHeader(const std::string& r
 
 Result<std::vector<granq::v1::TelemetrySample>> JobManager::ReadTelemetry(
     const std::string& run_id, int64_t from_seq, int limit, std::chrono::milliseconds wait,
-    bool* finished) {
-  *finished = false;
+    TelemetryEnd* end) {
+  *end = {};
   if (from_seq < 0) {
     return Status{StatusCode::kInvalidArgument,
                   "from_seq = " + std::to_string(from_seq) + ": must be >= 0"};
   }
-  auto run = store_->GetRun(run_id);
-  if (!run) return NotFound(run_id);
+  // The state is read before the samples: a run seen ended has stored every sample by then.
+  const auto state = store_->GetRunState(run_id);
+  if (!state) return NotFound(run_id);
   auto live =
       hub_.ReadFrom(run_id, from_seq, static_cast<size_t>(limit), std::chrono::milliseconds(0));
   if (from_seq < live.tail_begin || live.samples.empty()) {
@@ -473,8 +698,8 @@ Result<std::vector<granq::v1::TelemetrySample>> JobManager::ReadTelemetry(
     if (!stored.empty()) return stored;
   }
   if (!live.samples.empty()) return live.samples;
-  if (Terminal(run->state()) && from_seq >= store_->TelemetryCount(run_id)) {
-    *finished = true;
+  if (Terminal(*state) && from_seq >= store_->TelemetryCount(run_id)) {
+    *end = {true, *state};
     return std::vector<granq::v1::TelemetrySample>{};
   }
   live = hub_.ReadFrom(run_id, from_seq, static_cast<size_t>(limit), wait);
@@ -490,9 +715,11 @@ NodeState JobManager::Node() const {
     const auto it = counts.find(s);
     node.runs_by_state[granq::v1::RunState_Name(s)] = it == counts.end() ? 0 : it->second;
   }
-  node.telemetry_subscribers = hub_.subscribers();
+  node.telemetry_subscribers = streams_.open();
+  node.data_dir_free_bytes = FreeBytes(options_.data_dir);
   std::lock_guard lock(mutex_);
   node.queued_by_user = queue_.CountsByOwner();
+  node.paused_runs = static_cast<int64_t>(paused_.size());
   for (const auto& [id, active] : active_) {
     node.running.push_back({id, active->owner, active->rates.steps_per_second.load(),
                             active->rates.collisions_per_second.load(), active->rates.step.load()});
@@ -503,6 +730,7 @@ NodeState JobManager::Node() const {
 void JobManager::WorkerLoop() {
   while (true) {
     std::string run_id;
+    std::shared_ptr<Active> active;
     {
       std::unique_lock lock(mutex_);
       const auto may_start = [this](const std::string& owner) {
@@ -510,56 +738,110 @@ void JobManager::WorkerLoop() {
                running_per_user_[owner] < options_.max_running_per_user;
       };
       std::optional<std::string> next;
-      queue_changed_.wait(lock, [&] {
-        if (stopping_) return true;
-        next = queue_.Pop(may_start);
-        return next.has_value();
-      });
+      while (!stopping_) {
+        const auto now = std::chrono::steady_clock::now();
+        if (now < starts_blocked_until_) {
+          queue_changed_.wait_until(lock, starts_blocked_until_);
+          continue;
+        }
+        if ((next = queue_.Pop(may_start))) break;
+        queue_changed_.wait(lock);
+      }
       if (stopping_) return;
       run_id = *next;
-      auto active = std::make_shared<Active>();
-      if (auto run = store_->GetRun(run_id)) active->owner = run->owner();
-      ++running_per_user_[active->owner];
+      active = std::make_shared<Active>();
+      // A cancel that came while the run could not start, which it does now only to end.
+      if (auto it = cancel_on_start_.find(run_id); it != cancel_on_start_.end()) {
+        active->cancelled_by = it->second;
+        active->control.cancel = true;
+        cancel_on_start_.erase(it);
+      }
       active_[run_id] = active;
     }
+    Started started = Started::kRan;
     try {
       auto run = store_->GetRun(run_id);
-      if (run && run->state() == granq::v1::QUEUED) Execute(std::move(*run));
+      if (run && run->state() == granq::v1::QUEUED) {
+        {
+          std::lock_guard lock(mutex_);
+          active->owner = run->owner();
+          ++running_per_user_[active->owner];
+        }
+        started = Execute(std::move(*run), *active);
+      }
     } catch (const std::exception& e) {
-      // The store itself failed (disk full, I/O error): the run stays as stored (QUEUED or
-      // RUNNING) and is resumed or reported at the next start; the daemon stays up.
-      std::fprintf(stderr, "granqd: run %s: %s\n", run_id.c_str(), e.what());
+      // Not a storage failure (Execute handles those) and not the run's own failure: a bug.
+      Log(LogLevel::kError, "run %s: %s", run_id.c_str(), e.what());
       hub_.Close(run_id);
     }
-    std::lock_guard lock(mutex_);
-    if (auto it = active_.find(run_id); it != active_.end()) {
-      if (--running_per_user_[it->second->owner] <= 0) running_per_user_.erase(it->second->owner);
-      active_.erase(it);
+    {
+      std::lock_guard lock(mutex_);
+      if (!active->owner.empty() && --running_per_user_[active->owner] <= 0) {
+        running_per_user_.erase(active->owner);
+      }
+      active_.erase(run_id);
+      paused_.erase(run_id);
+      if (started == Started::kRequeued) {
+        // The store cannot write: the run waits in its place; starts pause for a second.
+        queue_.PushFront(active->owner, run_id);
+        starts_blocked_until_ = std::chrono::steady_clock::now() + std::chrono::seconds(1);
+        if (active->control.cancel) cancel_on_start_[run_id] = active->cancelled_by;
+      } else {
+        starts_blocked_ = false;
+      }
     }
     // A user below the running limit again may let a waiting run start.
     queue_changed_.notify_all();
   }
 }
 
-void JobManager::Finish(Run& run, RunState state, const std::string& error) {
+void JobManager::Finish(Run& run, RunState state, const std::string& error,
+                        const RetryPolicy& policy) {
   run.set_state(state);
   if (!error.empty()) run.set_error(error);
   *run.mutable_finish_time() = Now();
-  store_->UpdateRun(run);
+  RunWithRetry([&] { store_->UpdateRun(run); }, policy);
   hub_.Close(run.id());
+  std::string by;
+  if (state == granq::v1::CANCELLED) {
+    std::lock_guard lock(mutex_);
+    if (auto it = active_.find(run.id()); it != active_.end()) by = it->second->cancelled_by;
+  }
+  Log(state == granq::v1::FAILED ? LogLevel::kWarning : LogLevel::kInfo,
+      "run %s finished %s at step %lld (t = %.6g, %lld samples)%s%s", run.id().c_str(),
+      granq::v1::RunState_Name(state).c_str(), static_cast<long long>(run.step()), run.time(),
+      static_cast<long long>(run.telemetry_samples()), error.empty() ? "" : ": ",
+      error.empty() ? (by.empty() ? "" : (" (cancelled by " + by + ")").c_str()) : error.c_str());
 }
 
-void JobManager::Execute(Run run) {
-  std::shared_ptr<Active> active;
-  {
-    std::lock_guard lock(mutex_);
-    active = active_[run.id()];
-  }
+JobManager::Started JobManager::Execute(Run run, Active& active) {
+  run.clear_spec();  // the spec is read once, in full, below; progress copies stay small
   run.set_state(granq::v1::RUNNING);
   if (!run.has_start_time()) *run.mutable_start_time() = Now();
-  store_->UpdateRun(run);
+  // The start is recorded first: a store that cannot write leaves the run queued.
   try {
-    granq::SimulationConfig config = granq::spec::ToSimulationConfig(run.spec());
+    store_->UpdateRun(run);
+  } catch (const std::exception& e) {
+    auto reason = StorageFailure(e);
+    if (!reason) throw;
+    Log(LogLevel::kDebug, "run %s stays queued: %s", run.id().c_str(), reason->c_str());
+    std::lock_guard lock(mutex_);
+    if (!starts_blocked_) {
+      Log(LogLevel::kWarning, "runs stay queued until the store writes again: %s", reason->c_str());
+    }
+    starts_blocked_ = true;
+    return Started::kRequeued;
+  }
+  const RetryPolicy policy = PolicyFor(run.id(), active);
+  struct CloseHub {  // however Execute ends, followers learn that this worker is done
+    TelemetryHub& hub;
+    const std::string id;
+    ~CloseHub() { hub.Close(id); }
+  } close_hub{hub_, run.id()};
+  try {
+    const auto spec = store_->GetRunSpec(run.id());
+    if (!spec) throw StoreError("the spec of run " + run.id() + " is missing");
+    granq::SimulationConfig config = granq::spec::ToSimulationConfig(*spec);
     config.threads = 1;  // one core per run; the pool size is the core budget
     std::unique_ptr<granq::Simulation> sim;
     if (auto checkpoint = store_->LatestArtifact(run.id(), "checkpoint")) {
@@ -567,53 +849,77 @@ void JobManager::Execute(Run run) {
       try {
         bytes = granq::ReadFile(options_.data_dir / checkpoint->path);
       } catch (const granq::IoError& e) {
-        return Finish(run, granq::v1::FAILED, std::string("checkpoint unreadable: ") + e.what());
+        Finish(run, granq::v1::FAILED, std::string("checkpoint unreadable: ") + e.what(), policy);
+        return Started::kRan;
       }
       if (Sha256Hex(bytes) != checkpoint->sha256) {
-        return Finish(run, granq::v1::FAILED,
-                      "checkpoint damaged (SHA-256 mismatch); the run was not restarted");
+        Finish(run, granq::v1::FAILED,
+               "checkpoint damaged (SHA-256 mismatch); the run was not restarted", policy);
+        return Started::kRan;
       }
       sim = std::make_unique<granq::Simulation>(config, bytes);
+      Log(LogLevel::kInfo, "run %s (owner %s) resumed from its checkpoint at step %lld",
+          run.id().c_str(), run.owner().c_str(), static_cast<long long>(checkpoint->step));
     } else {
-      if (run.spec().initial().has_from_run()) {
+      if (spec->initial().has_from_run()) {
         const auto initial = store_->LatestArtifact(run.id(), "initial");
         std::string xyz;
         if (initial) xyz = granq::ReadFile(options_.data_dir / initial->path);
         if (!initial || Sha256Hex(xyz) != initial->sha256) {
-          return Finish(run, granq::v1::FAILED,
-                        "the initial state taken from initial.fromRun is missing or damaged");
+          Finish(run, granq::v1::FAILED,
+                 "the initial state taken from initial.fromRun is missing or damaged", policy);
+          return Started::kRan;
         }
         FillInitialState(granq::FromExtendedXyz(xyz), &config);
       }
       sim = std::make_unique<granq::Simulation>(config);
+      Log(LogLevel::kInfo, "run %s (owner %s) started: N = %lld, %s", run.id().c_str(),
+          run.owner().c_str(), static_cast<long long>(config.particles),
+          MethodName(spec->coulomb().method()));
     }
     *run.mutable_coulomb() = ToProto(sim->coulomb_parameters());
-    store_->UpdateRun(run);
+    RunWithRetry([&] { store_->UpdateRun(run); }, policy);
     const fs::path run_dir = RunDir(run.id());
-    fs::create_directories(run_dir);
+    RunWithRetry([&] { fs::create_directories(run_dir); }, policy);
     hub_.Open(run.id(), sim->next_seq());
-    StoreSink sink(*store_, hub_, run, config, options_.data_dir, run_dir, active->control,
-                   active->rates, options_.checkpoint_interval);
-    const granq::RunOutcome outcome = granq::DriveRun(*sim, sink, &active->control);
-    sink.Flush();
+    RunOutcome outcome;
+    {
+      StoreSink sink(*store_, hub_, run, config, options_.data_dir, run_dir, active.control,
+                     active.rates, options_.checkpoint_interval, policy);
+      outcome = granq::DriveRun(*sim, sink, &active.control);
+      sink.Flush();
+    }
     switch (outcome) {
       case granq::RunOutcome::kCompleted:
         run.set_progress(1.0);
-        return Finish(run, granq::v1::SUCCEEDED, "");
+        Finish(run, granq::v1::SUCCEEDED, "", policy);
+        break;
       case granq::RunOutcome::kCancelled:
-        return Finish(run, granq::v1::CANCELLED, "");
+        Finish(run, granq::v1::CANCELLED, "", policy);
+        break;
       case granq::RunOutcome::kSuspended:
         // Shutdown: resumes from the checkpoint just written when granqd starts again.
         run.set_state(granq::v1::QUEUED);
-        store_->UpdateRun(run);
-        hub_.Close(run.id());
-        return;
+        RunWithRetry([&] { store_->UpdateRun(run); }, policy);
+        Log(LogLevel::kInfo,
+            "run %s checkpointed at step %lld for the shutdown; it resumes at "
+            "the next start",
+            run.id().c_str(), static_cast<long long>(run.step()));
+        break;
     }
+  } catch (const WritesAbandoned& e) {
+    // Shutting down while writes fail: the store keeps a consistent prefix of the run (state
+    // RUNNING), which the next start resumes from its last recorded checkpoint.
+    Log(LogLevel::kWarning, "run %s left to resume at the next start: %s", run.id().c_str(),
+        e.what());
   } catch (const granq::CheckpointError& e) {
-    Finish(run, granq::v1::FAILED, std::string("cannot resume from checkpoint: ") + e.what());
+    Finish(run, granq::v1::FAILED, std::string("cannot resume from checkpoint: ") + e.what(),
+           policy);
   } catch (const std::exception& e) {
-    Finish(run, granq::v1::FAILED, e.what());
+    Log(LogLevel::kError, "run %s failed: %s", run.id().c_str(), e.what());
+    Finish(run, granq::v1::FAILED, RunError(e), policy);
   }
+  return Started::kRan;
 }
 
 Status ResolveFromRun(const JobManager& manager, granq::v1::RunSpec* spec, std::string* xyz_out) {

@@ -1,9 +1,17 @@
-// The transport-free heart of granqd (STYLE.md 2.9): accepts runs, keeps them durable in the
+// The transport-free heart of granqd (docs/service.md): accepts runs, keeps them durable in the
 // JobStore, runs them on a pool of workers in submission order, publishes their telemetry to
 // the TelemetryHub and their g(r), snapshots and checkpoints to the store and the data dir.
-// On start it finds runs a crash left RUNNING and resumes each from its last checkpoint (or
-// marks it FAILED if that checkpoint is damaged); on Shutdown it checkpoints running runs and
-// requeues them. Thread-safe.
+//
+// One daemon per data dir: the constructor locks it (DataDirLock). On start it removes files
+// the store does not name, then finds runs a crash left RUNNING and resumes each from its last
+// checkpoint (or marks it FAILED if that checkpoint is damaged); on Shutdown it checkpoints
+// running runs and requeues them.
+//
+// Writes that fail for a storage reason (full disk, I/O error) never lose a run: a running run
+// pauses (Run.pause_reason says what could not be written, where, and how much space is left)
+// and goes on by itself once writes succeed; a run that cannot start stays queued in its place;
+// SubmitRun answers RESOURCE_EXHAUSTED. Below `min_free_bytes` of free space new runs are
+// refused before the disk is full. Thread-safe.
 #pragma once
 
 #include <atomic>
@@ -22,9 +30,12 @@
 
 #include "granq/observe/snapshot.h"
 #include "granq/run_driver.h"
+#include "service/data_dir.h"
 #include "service/fair_queue.h"
 #include "service/metrics.h"
 #include "service/status.h"
+#include "service/store_writer.h"
+#include "service/stream_slots.h"
 #include "service/telemetry_hub.h"
 #include "store/job_store.h"
 
@@ -47,27 +58,46 @@ struct ManagerOptions {
   int max_running_per_user = 0;  // 0: any number of the workers
   int64_t max_particles = 0;     // per run (the spec allows up to 10^7)
   int64_t max_steps = 0;         // per run, when the run stops on steps
+  // New runs are refused while the data dir's file system has less free space (0 = never).
+  int64_t min_free_bytes = 100'000'000;
+  // Telemetry streams open at once (gRPC and SSE together), per user and for the node; 0 = no
+  // limit. A dashboard opens one feed per tab, and browsers hold at most 6 per server.
+  int max_streams_per_user = 64;
+  int max_streams = 1024;
+};
+
+// How ReadTelemetry's caller knows a run's stream is complete: the run has ended and every
+// sample it stored has been read. `state` is then the run's final state.
+struct TelemetryEnd {
+  bool ended = false;
+  granq::v1::RunState state = granq::v1::RUN_STATE_UNSPECIFIED;
 };
 
 class JobManager {
  public:
-  // Opens (or creates) data_dir/granq.sqlite3 and recovers interrupted runs. Throws StoreError.
+  // Locks the data dir, checks its free space against min_free_bytes, opens (or creates)
+  // data_dir/granq.sqlite3, removes unrecorded run files and recovers interrupted runs. Throws
+  // (std::runtime_error or StoreError) with a message for the operator.
   explicit JobManager(ManagerOptions options);
   ~JobManager();  // Shutdown()
 
   // Starts the workers.
   void Start();
-  // Suspends running runs with a checkpoint, requeues them, and joins the workers.
+  // Suspends running runs with a checkpoint, requeues them, and joins the workers. A run
+  // paused by failing writes is left as the store holds it, to resume at the next start.
   void Shutdown();
 
   // The run belongs to `owner`; a fromRun source must be readable by `may_read(source owner)`.
+  // A non-empty request_id that `owner` used before returns that run (view BASIC).
   Result<granq::v1::Run> Submit(const granq::v1::RunSpec& spec, const std::string& owner,
+                                const std::string& request_id,
                                 const std::function<bool(const std::string&)>& may_read);
-  Result<granq::v1::Run> Get(const std::string& run_id) const;
-  // Runs of `owner` (nullopt: of everyone).
+  Result<granq::v1::Run> Get(const std::string& run_id, RunView view = RunView::kBasic) const;
+  // Runs of `owner` (nullopt: of everyone), view BASIC.
   Result<granq::v1::ListRunsResponse> List(const granq::v1::ListRunsRequest& request,
                                            const std::optional<std::string>& owner) const;
-  Result<granq::v1::Run> Cancel(const std::string& run_id);
+  // `by` (the caller's user name) goes into the operator log.
+  Result<granq::v1::Run> Cancel(const std::string& run_id, const std::string& by);
   Result<granq::v1::RadialDistribution> GetRdf(const std::string& run_id) const;
   Result<granq::v1::ListSnapshotsResponse> ListSnapshots(const std::string& run_id) const;
   // The snapshot file's contents (extended XYZ), verified against its recorded SHA-256.
@@ -75,16 +105,18 @@ class JobManager {
                                                   std::string* xyz) const;
 
   // Telemetry samples with seq >= from_seq: from the store, then the live tail. Blocks up to
-  // `wait` for new samples; `finished` tells the caller no more will come.
+  // `wait` for new samples; `end` tells the caller that no more will come, and why.
   Result<std::vector<granq::v1::TelemetrySample>> ReadTelemetry(const std::string& run_id,
                                                                 int64_t from_seq, int limit,
                                                                 std::chrono::milliseconds wait,
-                                                                bool* finished);
+                                                                TelemetryEnd* end);
 
-  // Runs by state, queues per user and the running runs' rates, for /metrics.
+  // Runs by state, queues per user, the running runs' rates and the data dir's state, for
+  // /metrics.
   NodeState Node() const;
 
   TelemetryHub& hub() { return hub_; }
+  StreamSlots& streams() { return streams_; }
   JobStore& store() { return *store_; }
   const std::filesystem::path& data_dir() const { return options_.data_dir; }
 
@@ -92,22 +124,41 @@ class JobManager {
   struct Active {
     RunControl control;
     std::string owner;
+    std::string cancelled_by;  // under mutex_
     RunRates rates;
+    std::atomic<bool> abandon_writes{false};  // shutting down: storage failures end the run
   };
+  enum class Started { kRan, kRequeued };
   void Recover();
   void WorkerLoop();
-  void Execute(granq::v1::Run run);
-  void Finish(granq::v1::Run& run, granq::v1::RunState state, const std::string& error);
+  Started Execute(granq::v1::Run run, Active& active);
+  // The retry policy of one run's writes: pauses are reported in Run.pause_reason.
+  RetryPolicy PolicyFor(const std::string& run_id, Active& active);
+  // Why `e` is a storage failure worth waiting out (with the data dir's free space), or nullopt.
+  std::optional<std::string> StorageFailure(const std::exception& e) const;
+  // Records the run's final state, retrying storage failures.
+  void Finish(granq::v1::Run& run, granq::v1::RunState state, const std::string& error,
+              const RetryPolicy& policy);
   std::filesystem::path RunDir(const std::string& run_id) const;
+  // The run with the in-memory overlay (pause_reason) that the store does not hold.
+  granq::v1::Run WithOverlay(granq::v1::Run run) const;
 
   ManagerOptions options_;
+  DataDirLock lock_;  // before the store: nothing touches the data dir without it
   std::unique_ptr<JobStore> store_;
   TelemetryHub hub_;
+  StreamSlots streams_;
   mutable std::mutex mutex_;
   std::condition_variable queue_changed_;
   FairQueue queue_;  // round-robin across users, submission order within a user
   std::map<std::string, std::shared_ptr<Active>> active_;
   std::map<std::string, int> running_per_user_;
+  std::map<std::string, std::string> paused_;  // run id -> why its writes wait
+  // A run could not start because the store cannot write: no new start before this.
+  std::chrono::steady_clock::time_point starts_blocked_until_{};
+  bool starts_blocked_ = false;  // since the last start that could be recorded
+  // Runs whose cancel came while they could not start: cancelled at their next start.
+  std::map<std::string, std::string> cancel_on_start_;  // run id -> by whom
   std::vector<std::thread> workers_;
   bool stopping_ = false;
   bool started_ = false;

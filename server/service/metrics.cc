@@ -100,6 +100,15 @@ std::string Metrics::Render(const NodeState& node) const {
   Header("granq_telemetry_subscribers", "gauge",
          "Open telemetry streams (gRPC StreamTelemetry and SSE feeds).", &out);
   out += "granq_telemetry_subscribers " + std::to_string(node.telemetry_subscribers) + "\n";
+  Header("granq_paused_runs", "gauge",
+         "Running runs paused because their outputs cannot be written (full disk, I/O error).",
+         &out);
+  out += "granq_paused_runs " + std::to_string(node.paused_runs) + "\n";
+  if (node.data_dir_free_bytes >= 0) {
+    Header("granq_data_dir_free_bytes", "gauge",
+           "Bytes available to granqd on the data dir's file system.", &out);
+    out += "granq_data_dir_free_bytes " + std::to_string(node.data_dir_free_bytes) + "\n";
+  }
 
   std::lock_guard lock(mutex_);
   Header("granq_rpc_requests_total", "counter", "Finished gRPC calls by method and status code.",

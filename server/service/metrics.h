@@ -45,6 +45,8 @@ struct NodeState {
   std::map<std::string, size_t> queued_by_user;
   std::vector<RunningRunMetrics> running;
   int64_t telemetry_subscribers = 0;  // gRPC streams and SSE feeds
+  int64_t paused_runs = 0;            // running runs waiting for failed writes to succeed
+  int64_t data_dir_free_bytes = -1;   // -1 = unknown
 };
 
 class Metrics {

@@ -1,13 +1,30 @@
 #include "service/simulation_service.h"
 
+#include <google/protobuf/stubs/logging.h>
+#include <google/protobuf/unknown_field_set.h>
+
 #include <chrono>
+#include <deque>
 #include <exception>
+#include <memory>
+#include <mutex>
+#include <vector>
 
 #include "granq/error.h"
 #include "granq/observe/snapshot.h"
+#include "granq/v1/wire_limits.h"
+#include "service/log.h"
 
 namespace granq::server {
 namespace {
+
+using Clock = std::chrono::steady_clock;
+
+// How long a waiting stream sleeps at most before it looks again (a queued run has no live
+// channel to wake it; a reloaded token file is checked then too).
+constexpr std::chrono::milliseconds kStreamRecheck(500);
+// Longest status message sent: trailers are headers, and peers refuse large ones.
+constexpr size_t kMaxStatusMessage = 1024;
 
 Status CheckRunId(const std::string& run_id) {
   if (run_id.empty()) return {StatusCode::kInvalidArgument, "run_id: must not be empty"};
@@ -46,63 +63,171 @@ const char* CodeName(grpc::StatusCode code) {
   }
 }
 
-// Runs a handler body, turning any escaping exception into INTERNAL, and records the call's
-// method, status code and latency.
+// Runs a handler body, turning any escaping exception into INTERNAL.
 template <typename F>
-grpc::Status Guard(Metrics* metrics, const char* method, F&& body) {
-  const auto start = std::chrono::steady_clock::now();
-  grpc::Status status;
+grpc::Status Guarded(F&& body) {
   try {
-    status = body();
+    return body();
   } catch (const std::exception& e) {
-    status = grpc::Status(grpc::StatusCode::INTERNAL, e.what());
+    Log(LogLevel::kError, "handler failed: %s", e.what());
+    return grpc::Status(grpc::StatusCode::INTERNAL, e.what());
   } catch (...) {
-    status = grpc::Status(grpc::StatusCode::INTERNAL, "unknown error");
+    return grpc::Status(grpc::StatusCode::INTERNAL, "unknown error");
   }
-  if (metrics != nullptr) {
-    metrics->ObserveRpc(
-        method, CodeName(status.error_code()),
-        std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count());
+}
+
+bool Flatten(const grpc::ByteBuffer& buffer, std::string* bytes) {
+  std::vector<grpc::Slice> slices;
+  if (!buffer.Dump(&slices).ok()) return false;
+  bytes->clear();
+  bytes->reserve(buffer.Length());
+  for (const auto& slice : slices) {
+    bytes->append(reinterpret_cast<const char*>(slice.begin()), slice.size());
   }
-  return status;
+  return true;
+}
+
+grpc::Status SerializeReply(const google::protobuf::Message& reply, grpc::ByteBuffer* out) {
+  const size_t size = reply.ByteSizeLong();
+  if (size > static_cast<size_t>(granq::v1::kMaxReplyBytes)) {
+    return {grpc::StatusCode::RESOURCE_EXHAUSTED,
+            "the reply would be " + std::to_string(size >> 20) + " MiB, above the limit of " +
+                std::to_string(granq::v1::kMaxReplyBytes >> 20) + " MiB"};
+  }
+  bool own_buffer = false;
+  return grpc::SerializationTraits<google::protobuf::Message>::Serialize(reply, out, &own_buffer);
+}
+
+// Protobuf reports what a failed parse choked on only through its log: while a request is
+// parsed on this thread, its log lines are kept here instead of going to stderr.
+thread_local std::string* parse_log = nullptr;
+
+void ProtobufLog(google::protobuf::LogLevel level, const char* file, int line,
+                 const std::string& message) {
+  if (parse_log != nullptr) {
+    *parse_log += message;
+    return;
+  }
+  Log(level >= google::protobuf::LOGLEVEL_ERROR ? LogLevel::kError : LogLevel::kWarning,
+      "protobuf (%s:%d): %s", file, line, message.c_str());
+}
+
+// The JSON path and number of the first field of `message` that its type does not have, or "".
+std::string FindUnknownField(const google::protobuf::Message& message, const std::string& path) {
+  const auto* reflection = message.GetReflection();
+  const auto& unknown = reflection->GetUnknownFields(message);
+  if (!unknown.empty()) {
+    return (path.empty() ? std::string() : path + ": ") + "unknown field number " +
+           std::to_string(unknown.field(0).number()) + " (" + message.GetTypeName() +
+           " has no such field)";
+  }
+  std::vector<const google::protobuf::FieldDescriptor*> fields;
+  reflection->ListFields(message, &fields);
+  for (const auto* field : fields) {
+    if (field->cpp_type() != google::protobuf::FieldDescriptor::CPPTYPE_MESSAGE) continue;
+    const std::string name = (path.empty() ? "" : path + ".") + field->json_name();
+    if (field->is_repeated()) {
+      for (int k = 0; k < reflection->FieldSize(message, field); ++k) {
+        auto found = FindUnknownField(reflection->GetRepeatedMessage(message, field, k),
+                                      name + "[" + std::to_string(k) + "]");
+        if (!found.empty()) return found;
+      }
+    } else {
+      auto found = FindUnknownField(reflection->GetMessage(message, field), name);
+      if (!found.empty()) return found;
+    }
+  }
+  return "";
+}
+
+// The caller's "authorization" metadata value.
+std::string AuthorizationOf(const grpc::CallbackServerContext* context) {
+  const auto& metadata = context->client_metadata();
+  const auto it = metadata.find("authorization");
+  return it == metadata.end() ? "" : std::string(it->second.data(), it->second.size());
 }
 
 }  // namespace
 
 grpc::Status ToGrpcStatus(const Status& status) {
+  std::string message = status.message;
+  if (message.size() > kMaxStatusMessage) {
+    size_t cut = kMaxStatusMessage;
+    while (cut > 0 && (static_cast<unsigned char>(message[cut]) & 0xc0) == 0x80) --cut;
+    message = message.substr(0, cut) + " ...";
+  }
   switch (status.code) {
     case StatusCode::kOk:
       return grpc::Status::OK;
     case StatusCode::kInvalidArgument:
-      return {grpc::StatusCode::INVALID_ARGUMENT, status.message};
+      return {grpc::StatusCode::INVALID_ARGUMENT, message};
     case StatusCode::kNotFound:
-      return {grpc::StatusCode::NOT_FOUND, status.message};
+      return {grpc::StatusCode::NOT_FOUND, message};
     case StatusCode::kFailedPrecondition:
-      return {grpc::StatusCode::FAILED_PRECONDITION, status.message};
+      return {grpc::StatusCode::FAILED_PRECONDITION, message};
     case StatusCode::kUnauthenticated:
-      return {grpc::StatusCode::UNAUTHENTICATED, status.message};
+      return {grpc::StatusCode::UNAUTHENTICATED, message};
     case StatusCode::kPermissionDenied:
-      return {grpc::StatusCode::PERMISSION_DENIED, status.message};
+      return {grpc::StatusCode::PERMISSION_DENIED, message};
     case StatusCode::kResourceExhausted:
-      return {grpc::StatusCode::RESOURCE_EXHAUSTED, status.message};
+      return {grpc::StatusCode::RESOURCE_EXHAUSTED, message};
     case StatusCode::kUnavailable:
-      return {grpc::StatusCode::UNAVAILABLE, status.message};
+      return {grpc::StatusCode::UNAVAILABLE, message};
     case StatusCode::kInternal:
       break;
   }
-  return {grpc::StatusCode::INTERNAL, status.message};
+  return {grpc::StatusCode::INTERNAL, message};
+}
+
+Status ParseRequest(const std::string& bytes, google::protobuf::Message* request) {
+  const std::string type = request->GetTypeName();
+  std::string log;
+  parse_log = &log;
+  const bool parsed = request->ParseFromString(bytes);
+  parse_log = nullptr;
+  if (!parsed) {
+    // Telling the two failures apart: the wire format itself, or what a field holds.
+    google::protobuf::UnknownFieldSet wire;
+    if (!wire.ParseFromString(bytes)) {
+      return {StatusCode::kInvalidArgument,
+              "the request is not a valid " + type +
+                  " (not protobuf wire format: malformed, truncated, or nested deeper than 100 "
+                  "levels)"};
+    }
+    const auto quote = log.find("String field '");
+    if (quote != std::string::npos) {
+      const auto begin = quote + 14, end = log.find('\'', begin);
+      return {StatusCode::kInvalidArgument,
+              log.substr(begin, end == std::string::npos ? 0 : end - begin) +
+                  ": not valid UTF-8 (string fields must be UTF-8)"};
+    }
+    return {StatusCode::kInvalidArgument,
+            "the request is not a valid " + type + " (a field holds a value of the wrong kind)"};
+  }
+  if (auto unknown = FindUnknownField(*request, ""); !unknown.empty()) {
+    return {StatusCode::kInvalidArgument,
+            unknown + "; this granqd refuses fields it does not know rather than store them"};
+  }
+  return Status::Ok();
 }
 
 SimulationService::SimulationService(JobManager& manager, const Authenticator& authenticator,
                                      Metrics* metrics)
-    : manager_(manager), authenticator_(authenticator), metrics_(metrics) {}
+    : manager_(manager),
+      authenticator_(authenticator),
+      metrics_(metrics),
+      executor_(kHandlerThreads, kMaxWaitingCalls) {
+  previous_log_handler_ = google::protobuf::SetLogHandler(ProtobufLog);
+  manager_.hub().SetListener([this](const std::string& run_id) { waiter_.Notify(run_id); });
+}
 
-Result<Caller> SimulationService::Authenticate(grpc::ServerContext* context) const {
-  const auto& metadata = context->client_metadata();
-  const auto it = metadata.find("authorization");
-  const std::string value =
-      it == metadata.end() ? "" : std::string(it->second.data(), it->second.size());
-  return authenticator_.Authenticate(value);
+SimulationService::~SimulationService() {
+  manager_.hub().SetListener(nullptr);
+  google::protobuf::SetLogHandler(previous_log_handler_);
+}
+
+Result<Caller> SimulationService::Authenticate(const grpc::CallbackServerContext* context) const {
+  return authenticator_.Authenticate(AuthorizationOf(context));
 }
 
 Status SimulationService::Authorize(const Caller& caller, const std::string& run_id) const {
@@ -115,170 +240,437 @@ Status SimulationService::Authorize(const Caller& caller, const std::string& run
   return Status::Ok();
 }
 
-grpc::Status SimulationService::SubmitRun(grpc::ServerContext* context,
-                                          const granq::v1::SubmitRunRequest* request,
-                                          granq::v1::Run* reply) {
-  return Guard(metrics_, "SubmitRun", [&] {
-    auto caller = Authenticate(context);
-    if (!caller.ok()) return ToGrpcStatus(caller.status);
-    if (!request->has_spec()) return ToGrpcStatus({StatusCode::kInvalidArgument, "spec: missing"});
-    const Caller who = caller.value;
-    auto result = manager_.Submit(request->spec(), who.user, [&who](const std::string& owner) {
-      return MayAccess(who, owner);
+void SimulationService::Observe(const char* method, const grpc::Status& status, double seconds) {
+  if (metrics_ != nullptr) metrics_->ObserveRpc(method, CodeName(status.error_code()), seconds);
+}
+
+template <typename Request, typename Reply>
+grpc::ServerUnaryReactor* SimulationService::Unary(grpc::CallbackServerContext* context,
+                                                   const grpc::ByteBuffer* request_bytes,
+                                                   grpc::ByteBuffer* reply_bytes,
+                                                   const char* method,
+                                                   Handler<Request, Reply> handler) {
+  grpc::ServerUnaryReactor* reactor = context->DefaultReactor();
+  const auto start = Clock::now();
+  auto work = [this, context, request_bytes, reply_bytes, method, reactor, start,
+               handler = std::move(handler)] {
+    const grpc::Status status = Guarded([&]() -> grpc::Status {
+      std::string bytes;
+      if (!Flatten(*request_bytes, &bytes)) {
+        return {grpc::StatusCode::INTERNAL, "cannot read the request"};
+      }
+      Request request;
+      if (Status s = ParseRequest(bytes, &request); !s.ok()) return ToGrpcStatus(s);
+      auto caller = Authenticate(context);
+      if (!caller.ok()) return ToGrpcStatus(caller.status);
+      Reply reply;
+      if (Status s = handler(caller.value, request, &reply); !s.ok()) return ToGrpcStatus(s);
+      return SerializeReply(reply, reply_bytes);
     });
-    if (result.ok()) *reply = std::move(result.value);
-    return ToGrpcStatus(result.status);
-  });
+    Observe(method, status, std::chrono::duration<double>(Clock::now() - start).count());
+    reactor->Finish(status);
+  };
+  if (!executor_.Post(std::move(work))) {
+    const grpc::Status busy(grpc::StatusCode::RESOURCE_EXHAUSTED,
+                            "granqd is busy: " + std::to_string(kMaxWaitingCalls) +
+                                " calls wait for a handler; retry shortly");
+    Observe(method, busy, 0.0);
+    reactor->Finish(busy);
+  }
+  return reactor;
 }
 
-grpc::Status SimulationService::GetRun(grpc::ServerContext* context,
-                                       const granq::v1::GetRunRequest* request,
-                                       granq::v1::Run* reply) {
-  return Guard(metrics_, "GetRun", [&] {
-    auto caller = Authenticate(context);
-    if (!caller.ok()) return ToGrpcStatus(caller.status);
-    if (Status s = Authorize(caller.value, request->run_id()); !s.ok()) return ToGrpcStatus(s);
-    auto result = manager_.Get(request->run_id());
-    if (result.ok()) *reply = std::move(result.value);
-    return ToGrpcStatus(result.status);
-  });
+grpc::ServerUnaryReactor* SimulationService::SubmitRun(grpc::CallbackServerContext* context,
+                                                       const grpc::ByteBuffer* request,
+                                                       grpc::ByteBuffer* reply) {
+  return Unary<granq::v1::SubmitRunRequest, granq::v1::Run>(
+      context, request, reply, "SubmitRun",
+      [this](const Caller& caller, granq::v1::SubmitRunRequest& r, granq::v1::Run* out) {
+        if (!r.has_spec()) return Status{StatusCode::kInvalidArgument, "spec: missing"};
+        auto result = manager_.Submit(
+            r.spec(), caller.user, r.request_id(),
+            [&caller](const std::string& owner) { return MayAccess(caller, owner); });
+        if (!result.ok()) return result.status;
+        *out = std::move(result.value);
+        return Status::Ok();
+      });
 }
 
-grpc::Status SimulationService::ListRuns(grpc::ServerContext* context,
-                                         const granq::v1::ListRunsRequest* request,
-                                         granq::v1::ListRunsResponse* reply) {
-  return Guard(metrics_, "ListRuns", [&] {
-    auto caller = Authenticate(context);
-    if (!caller.ok()) return ToGrpcStatus(caller.status);
-    // Users see their own runs; admins everyone's, or one owner's with the filter.
-    std::optional<std::string> owner = caller.value.user;
-    if (caller.value.admin) {
-      owner =
-          request->owner().empty() ? std::nullopt : std::optional<std::string>(request->owner());
-    } else if (!request->owner().empty() && request->owner() != caller.value.user) {
-      return ToGrpcStatus(
-          {StatusCode::kPermissionDenied, "owner: only admins list other users' runs"});
+grpc::ServerUnaryReactor* SimulationService::GetRun(grpc::CallbackServerContext* context,
+                                                    const grpc::ByteBuffer* request,
+                                                    grpc::ByteBuffer* reply) {
+  return Unary<granq::v1::GetRunRequest, granq::v1::Run>(
+      context, request, reply, "GetRun",
+      [this](const Caller& caller, granq::v1::GetRunRequest& r, granq::v1::Run* out) {
+        if (!granq::v1::RunView_IsValid(r.view())) {
+          return Status{StatusCode::kInvalidArgument,
+                        "view = " + std::to_string(r.view()) +
+                            ": must be RUN_VIEW_BASIC or RUN_VIEW_FULL (or unset)"};
+        }
+        if (Status s = Authorize(caller, r.run_id()); !s.ok()) return s;
+        auto result = manager_.Get(
+            r.run_id(), r.view() == granq::v1::RUN_VIEW_FULL ? RunView::kFull : RunView::kBasic);
+        if (!result.ok()) return result.status;
+        *out = std::move(result.value);
+        return Status::Ok();
+      });
+}
+
+grpc::ServerUnaryReactor* SimulationService::ListRuns(grpc::CallbackServerContext* context,
+                                                      const grpc::ByteBuffer* request,
+                                                      grpc::ByteBuffer* reply) {
+  return Unary<granq::v1::ListRunsRequest, granq::v1::ListRunsResponse>(
+      context, request, reply, "ListRuns",
+      [this](const Caller& caller, granq::v1::ListRunsRequest& r,
+             granq::v1::ListRunsResponse* out) {
+        // Users see their own runs; admins everyone's, or one owner's with the filter.
+        std::optional<std::string> owner = caller.user;
+        if (caller.admin) {
+          owner = r.owner().empty() ? std::nullopt : std::optional<std::string>(r.owner());
+        } else if (!r.owner().empty() && r.owner() != caller.user) {
+          return Status{StatusCode::kPermissionDenied, "owner: only admins list other users' runs"};
+        }
+        auto result = manager_.List(r, owner);
+        if (!result.ok()) return result.status;
+        *out = std::move(result.value);
+        return Status::Ok();
+      });
+}
+
+grpc::ServerUnaryReactor* SimulationService::CancelRun(grpc::CallbackServerContext* context,
+                                                       const grpc::ByteBuffer* request,
+                                                       grpc::ByteBuffer* reply) {
+  return Unary<granq::v1::CancelRunRequest, granq::v1::Run>(
+      context, request, reply, "CancelRun",
+      [this](const Caller& caller, granq::v1::CancelRunRequest& r, granq::v1::Run* out) {
+        if (Status s = Authorize(caller, r.run_id()); !s.ok()) return s;
+        auto result = manager_.Cancel(r.run_id(), caller.user);
+        if (!result.ok()) return result.status;
+        *out = std::move(result.value);
+        return Status::Ok();
+      });
+}
+
+grpc::ServerUnaryReactor* SimulationService::GetRdf(grpc::CallbackServerContext* context,
+                                                    const grpc::ByteBuffer* request,
+                                                    grpc::ByteBuffer* reply) {
+  return Unary<granq::v1::GetRdfRequest, granq::v1::RadialDistribution>(
+      context, request, reply, "GetRdf",
+      [this](const Caller& caller, granq::v1::GetRdfRequest& r,
+             granq::v1::RadialDistribution* out) {
+        if (Status s = Authorize(caller, r.run_id()); !s.ok()) return s;
+        auto result = manager_.GetRdf(r.run_id());
+        if (!result.ok()) return result.status;
+        *out = std::move(result.value);
+        return Status::Ok();
+      });
+}
+
+grpc::ServerUnaryReactor* SimulationService::ListSnapshots(grpc::CallbackServerContext* context,
+                                                           const grpc::ByteBuffer* request,
+                                                           grpc::ByteBuffer* reply) {
+  return Unary<granq::v1::ListSnapshotsRequest, granq::v1::ListSnapshotsResponse>(
+      context, request, reply, "ListSnapshots",
+      [this](const Caller& caller, granq::v1::ListSnapshotsRequest& r,
+             granq::v1::ListSnapshotsResponse* out) {
+        if (Status s = Authorize(caller, r.run_id()); !s.ok()) return s;
+        auto result = manager_.ListSnapshots(r.run_id());
+        if (!result.ok()) return result.status;
+        *out = std::move(result.value);
+        return Status::Ok();
+      });
+}
+
+// StreamTelemetry: every stored sample from from_seq, then the live ones, until the run ends.
+// One logical thread of control at a time runs it: Begin, then Pump on the executor, which
+// either writes a batch (OnWriteDone writes the rest, then posts Pump again), waits on the
+// FeedWaiter (whose wake-up posts Pump), or ends the stream. OnCancel only flags and wakes.
+// The reactor owns itself (self_) until gRPC is done with it (OnDone); tasks hold shared_ptrs,
+// so a late task finds ended_ set and does nothing.
+class SimulationService::TelemetryStream final
+    : public grpc::ServerWriteReactor<grpc::ByteBuffer>,
+      public std::enable_shared_from_this<TelemetryStream> {
+ public:
+  TelemetryStream(SimulationService& service, grpc::CallbackServerContext* context)
+      : service_(service), context_(context), start_(Clock::now()) {}
+
+  void Begin(const std::string& bytes) {
+    const grpc::Status status = Guarded([&]() -> grpc::Status {
+      granq::v1::StreamTelemetryRequest request;
+      if (Status s = ParseRequest(bytes, &request); !s.ok()) return ToGrpcStatus(s);
+      authorization_ = AuthorizationOf(context_);
+      auth_generation_ = service_.authenticator_.generation();
+      auto caller = service_.authenticator_.Authenticate(authorization_);
+      if (!caller.ok()) return ToGrpcStatus(caller.status);
+      caller_ = caller.value;
+      if (Status s = service_.Authorize(caller_, request.run_id()); !s.ok()) {
+        return ToGrpcStatus(s);
+      }
+      if (request.from_seq() < 0 || request.from_seq() > TelemetryHub::kMaxSeq) {
+        return ToGrpcStatus(
+            {StatusCode::kInvalidArgument,
+             "from_seq = " + std::to_string(request.from_seq()) + ": must be in [0, 2^53]"});
+      }
+      auto slot = service_.manager_.streams().Acquire(caller_.user);
+      if (!slot.ok()) return ToGrpcStatus(slot.status);
+      slot_ = std::move(slot.value);
+      run_id_ = request.run_id();
+      next_ = request.from_seq();
+      return grpc::Status::OK;
+    });
+    if (!status.ok()) return End(status);
+    Pump();
+  }
+
+  void OnWriteDone(bool ok) override {
+    if (!ok) return End(grpc::Status(grpc::StatusCode::CANCELLED, "the client went away"));
+    pending_.pop_front();
+    if (!pending_.empty() && !Cancelled()) return StartWrite(&pending_.front());
+    Schedule();
+  }
+
+  void OnCancel() override {
+    FeedWaiter::Id waiting = 0;
+    {
+      std::lock_guard lock(mutex_);
+      cancelled_ = true;
+      waiting = waiting_;
     }
-    auto result = manager_.List(*request, owner);
-    if (result.ok()) *reply = std::move(result.value);
-    return ToGrpcStatus(result.status);
-  });
-}
+    if (waiting != 0) service_.waiter_.WakeNow(waiting);
+  }
 
-grpc::Status SimulationService::CancelRun(grpc::ServerContext* context,
-                                          const granq::v1::CancelRunRequest* request,
-                                          granq::v1::Run* reply) {
-  return Guard(metrics_, "CancelRun", [&] {
-    auto caller = Authenticate(context);
-    if (!caller.ok()) return ToGrpcStatus(caller.status);
-    if (Status s = Authorize(caller.value, request->run_id()); !s.ok()) return ToGrpcStatus(s);
-    auto result = manager_.Cancel(request->run_id());
-    if (result.ok()) *reply = std::move(result.value);
-    return ToGrpcStatus(result.status);
-  });
-}
+  void OnDone() override {
+    service_.Observe("StreamTelemetry", final_status_,
+                     std::chrono::duration<double>(Clock::now() - start_).count());
+    auto keep = std::move(self_);  // may destroy this when it goes, at the end of OnDone
+  }
 
-grpc::Status SimulationService::StreamTelemetry(
-    grpc::ServerContext* context, const granq::v1::StreamTelemetryRequest* request,
-    grpc::ServerWriter<granq::v1::TelemetrySample>* writer) {
-  return Guard(metrics_, "StreamTelemetry", [&] {
-    auto caller = Authenticate(context);
-    if (!caller.ok()) return ToGrpcStatus(caller.status);
-    if (Status s = Authorize(caller.value, request->run_id()); !s.ok()) return ToGrpcStatus(s);
-    manager_.hub().AddSubscriber(1);
-    struct Leave {
-      TelemetryHub& hub;
-      ~Leave() { hub.AddSubscriber(-1); }
-    } leave{manager_.hub()};
-    int64_t next = request->from_seq();
-    while (!context->IsCancelled()) {
-      bool finished = false;
-      auto batch = manager_.ReadTelemetry(request->run_id(), next, 256,
-                                          std::chrono::milliseconds(200), &finished);
+  std::shared_ptr<TelemetryStream> self_;
+
+ private:
+  bool Cancelled() {
+    std::lock_guard lock(mutex_);
+    return cancelled_;
+  }
+
+  // Pump again, on the executor.
+  void Schedule() {
+    if (!service_.executor_.Post([self = shared_from_this()] { self->Pump(); })) {
+      End(grpc::Status(grpc::StatusCode::RESOURCE_EXHAUSTED, "granqd is busy; reconnect"));
+    }
+  }
+
+  void Pump() {
+    {
+      std::lock_guard lock(mutex_);
+      if (ended_) return;
+      waiting_ = 0;
+    }
+    if (Cancelled()) return End(grpc::Status(grpc::StatusCode::CANCELLED, "cancelled"));
+    TelemetryEnd end;
+    const grpc::Status status = Guarded([&]() -> grpc::Status {
+      // A reloaded tokens file: this stream's token must still name the same user.
+      if (const auto generation = service_.authenticator_.generation();
+          generation != auth_generation_) {
+        auto again = service_.authenticator_.Authenticate(authorization_);
+        if (!again.ok() || !(again.value == caller_)) {
+          Log(LogLevel::kInfo, "telemetry stream of run %s ended: the token of %s was revoked",
+              run_id_.c_str(), caller_.user.c_str());
+          return {grpc::StatusCode::UNAUTHENTICATED,
+                  "the token of this stream was revoked (granqd reloaded its tokens)"};
+        }
+        auth_generation_ = generation;
+      }
+      auto batch =
+          service_.manager_.ReadTelemetry(run_id_, next_, 256, std::chrono::milliseconds(0), &end);
       if (!batch.ok()) return ToGrpcStatus(batch.status);
       for (const auto& sample : batch.value) {
-        if (sample.seq() != next) continue;  // never a duplicate, never out of order
-        if (!writer->Write(sample)) return grpc::Status(grpc::StatusCode::CANCELLED, "client gone");
-        ++next;
+        if (sample.seq() != next_) continue;  // never a duplicate, never out of order
+        grpc::ByteBuffer buffer;
+        bool own = false;
+        auto serialized =
+            grpc::SerializationTraits<google::protobuf::Message>::Serialize(sample, &buffer, &own);
+        if (!serialized.ok()) return serialized;
+        pending_.push_back(std::move(buffer));
+        ++next_;
       }
-      if (finished) return grpc::Status::OK;
-    }
-    return grpc::Status(grpc::StatusCode::CANCELLED, "cancelled by the client");
-  });
-}
-
-grpc::Status SimulationService::GetRdf(grpc::ServerContext* context,
-                                       const granq::v1::GetRdfRequest* request,
-                                       granq::v1::RadialDistribution* reply) {
-  return Guard(metrics_, "GetRdf", [&] {
-    auto caller = Authenticate(context);
-    if (!caller.ok()) return ToGrpcStatus(caller.status);
-    if (Status s = Authorize(caller.value, request->run_id()); !s.ok()) return ToGrpcStatus(s);
-    auto result = manager_.GetRdf(request->run_id());
-    if (result.ok()) *reply = std::move(result.value);
-    return ToGrpcStatus(result.status);
-  });
-}
-
-grpc::Status SimulationService::ListSnapshots(grpc::ServerContext* context,
-                                              const granq::v1::ListSnapshotsRequest* request,
-                                              granq::v1::ListSnapshotsResponse* reply) {
-  return Guard(metrics_, "ListSnapshots", [&] {
-    auto caller = Authenticate(context);
-    if (!caller.ok()) return ToGrpcStatus(caller.status);
-    if (Status s = Authorize(caller.value, request->run_id()); !s.ok()) return ToGrpcStatus(s);
-    auto result = manager_.ListSnapshots(request->run_id());
-    if (result.ok()) *reply = std::move(result.value);
-    return ToGrpcStatus(result.status);
-  });
-}
-
-grpc::Status SimulationService::GetSnapshot(grpc::ServerContext* context,
-                                            const granq::v1::GetSnapshotRequest* request,
-                                            grpc::ServerWriter<granq::v1::SnapshotChunk>* writer) {
-  return Guard(metrics_, "GetSnapshot", [&] {
-    auto caller = Authenticate(context);
-    if (!caller.ok()) return ToGrpcStatus(caller.status);
-    if (Status s = Authorize(caller.value, request->run_id()); !s.ok()) return ToGrpcStatus(s);
-    if (request->index() < -1) {
-      return ToGrpcStatus(
-          {StatusCode::kInvalidArgument,
-           "index = " + std::to_string(request->index()) + ": must be >= 0, or -1 for the latest"});
-    }
-    if (snapshots_in_flight_.fetch_add(1) >= kMaxConcurrentSnapshots) {
-      snapshots_in_flight_.fetch_sub(1);
-      return ToGrpcStatus(
-          {StatusCode::kResourceExhausted, "at most " + std::to_string(kMaxConcurrentSnapshots) +
-                                               " snapshot downloads at a time; retry shortly"});
-    }
-    struct Release {
-      std::atomic<int>& count;
-      ~Release() { count.fetch_sub(1); }
-    } release{snapshots_in_flight_};
-    std::string xyz;
-    auto header = manager_.SnapshotHeader(request->run_id(), request->index(), &xyz);
-    if (!header.ok()) return ToGrpcStatus(header.status);
-    const granq::Snapshot snapshot = granq::FromExtendedXyz(xyz);
-    const int64_t n = snapshot.position.rows();
-    for (int64_t first = 0; first == 0 || first < n; first += kParticlesPerChunk) {
-      if (context->IsCancelled()) return grpc::Status(grpc::StatusCode::CANCELLED, "cancelled");
-      granq::v1::SnapshotChunk chunk = header.value;
-      chunk.set_box_length(snapshot.box_length);
-      chunk.set_diameter(snapshot.diameter);
-      chunk.set_first_particle(first);
-      const int64_t last = std::min<int64_t>(n, first + kParticlesPerChunk);
-      for (int64_t i = first; i < last; ++i) {
-        for (int k = 0; k < 3; ++k) {
-          chunk.add_positions(snapshot.position(i, k));
-          chunk.add_velocities(snapshot.velocity(i, k));
-          chunk.add_angular_velocities(snapshot.angular_velocity(i, k));
-        }
+      return grpc::Status::OK;
+    });
+    if (!status.ok()) return End(status);
+    if (!pending_.empty()) return StartWrite(&pending_.front());
+    if (end.ended) return End(grpc::Status::OK);
+    {
+      std::lock_guard lock(mutex_);
+      if (!cancelled_) {
+        waiting_ = service_.waiter_.Wait(run_id_, kStreamRecheck,
+                                         [self = shared_from_this()] { self->Schedule(); });
+        return;
       }
-      if (!writer->Write(chunk)) return grpc::Status(grpc::StatusCode::CANCELLED, "client gone");
-      if (n == 0) break;
     }
-    return grpc::Status::OK;
-  });
+    End(grpc::Status(grpc::StatusCode::CANCELLED, "cancelled"));
+  }
+
+ public:
+  void End(const grpc::Status& status) {
+    {
+      std::lock_guard lock(mutex_);
+      if (ended_) return;
+      ended_ = true;
+      final_status_ = status;
+    }
+    slot_.Release();
+    Finish(status);
+  }
+
+ private:
+  SimulationService& service_;
+  grpc::CallbackServerContext* const context_;
+  const Clock::time_point start_;
+  std::string authorization_;
+  uint64_t auth_generation_ = 0;
+  Caller caller_;
+  std::string run_id_;
+  int64_t next_ = 0;
+  StreamSlots::Slot slot_;
+  std::deque<grpc::ByteBuffer> pending_;  // serialized samples; the front one is being written
+  std::mutex mutex_;                      // guards the four below
+  bool cancelled_ = false;
+  bool ended_ = false;
+  FeedWaiter::Id waiting_ = 0;
+  grpc::Status final_status_;
+};
+
+grpc::ServerWriteReactor<grpc::ByteBuffer>* SimulationService::StreamTelemetry(
+    grpc::CallbackServerContext* context, const grpc::ByteBuffer* request) {
+  auto stream = std::make_shared<TelemetryStream>(*this, context);
+  stream->self_ = stream;
+  std::string bytes;
+  if (!Flatten(*request, &bytes)) bytes.clear();
+  TelemetryStream* raw = stream.get();
+  if (!executor_.Post([stream, bytes = std::move(bytes)] { stream->Begin(bytes); })) {
+    raw->End(grpc::Status(grpc::StatusCode::RESOURCE_EXHAUSTED, "granqd is busy; retry"));
+  }
+  return raw;
+}
+
+// GetSnapshot: the snapshot file, verified, in chunks of kParticlesPerChunk particles, each
+// built on the executor when the previous one has been written.
+class SimulationService::SnapshotStream final
+    : public grpc::ServerWriteReactor<grpc::ByteBuffer>,
+      public std::enable_shared_from_this<SnapshotStream> {
+ public:
+  SnapshotStream(SimulationService& service, grpc::CallbackServerContext* context)
+      : service_(service), context_(context), start_(Clock::now()) {}
+
+  void Begin(const std::string& bytes) {
+    const grpc::Status status = Guarded([&]() -> grpc::Status {
+      granq::v1::GetSnapshotRequest request;
+      if (Status s = ParseRequest(bytes, &request); !s.ok()) return ToGrpcStatus(s);
+      auto caller = service_.Authenticate(context_);
+      if (!caller.ok()) return ToGrpcStatus(caller.status);
+      if (Status s = service_.Authorize(caller.value, request.run_id()); !s.ok()) {
+        return ToGrpcStatus(s);
+      }
+      if (request.index() < -1) {
+        return ToGrpcStatus(
+            {StatusCode::kInvalidArgument, "index = " + std::to_string(request.index()) +
+                                               ": must be >= 0, or -1 for the latest"});
+      }
+      if (service_.snapshots_in_flight_.fetch_add(1) >= kMaxConcurrentSnapshots) {
+        service_.snapshots_in_flight_.fetch_sub(1);
+        return ToGrpcStatus(
+            {StatusCode::kResourceExhausted, "at most " + std::to_string(kMaxConcurrentSnapshots) +
+                                                 " snapshot downloads at a time; retry shortly"});
+      }
+      counted_ = true;
+      std::string xyz;
+      auto header = service_.manager_.SnapshotHeader(request.run_id(), request.index(), &xyz);
+      if (!header.ok()) return ToGrpcStatus(header.status);
+      header_ = std::move(header.value);
+      snapshot_ = granq::FromExtendedXyz(xyz);
+      return grpc::Status::OK;
+    });
+    if (!status.ok()) return End(status);
+    WriteNext();
+  }
+
+  void OnWriteDone(bool ok) override {
+    if (!ok) return End(grpc::Status(grpc::StatusCode::CANCELLED, "the client went away"));
+    first_ += kParticlesPerChunk;
+    if (first_ >= snapshot_.position.rows()) return End(grpc::Status::OK);
+    if (!service_.executor_.Post([self = shared_from_this()] { self->WriteNext(); })) {
+      End(grpc::Status(grpc::StatusCode::RESOURCE_EXHAUSTED, "granqd is busy; retry"));
+    }
+  }
+
+  void OnCancel() override { cancelled_ = true; }
+
+  void OnDone() override {
+    if (counted_) service_.snapshots_in_flight_.fetch_sub(1);
+    service_.Observe("GetSnapshot", final_status_,
+                     std::chrono::duration<double>(Clock::now() - start_).count());
+    auto keep = std::move(self_);
+  }
+
+  std::shared_ptr<SnapshotStream> self_;
+
+ private:
+  void WriteNext() {
+    if (cancelled_) return End(grpc::Status(grpc::StatusCode::CANCELLED, "cancelled"));
+    const int64_t n = snapshot_.position.rows();
+    granq::v1::SnapshotChunk chunk = header_;
+    chunk.set_box_length(snapshot_.box_length);
+    chunk.set_diameter(snapshot_.diameter);
+    chunk.set_first_particle(first_);
+    const int64_t last = std::min<int64_t>(n, first_ + kParticlesPerChunk);
+    for (int64_t i = first_; i < last; ++i) {
+      for (int k = 0; k < 3; ++k) {
+        chunk.add_positions(snapshot_.position(i, k));
+        chunk.add_velocities(snapshot_.velocity(i, k));
+        chunk.add_angular_velocities(snapshot_.angular_velocity(i, k));
+      }
+    }
+    bool own = false;
+    buffer_.Clear();
+    auto status =
+        grpc::SerializationTraits<google::protobuf::Message>::Serialize(chunk, &buffer_, &own);
+    if (!status.ok()) return End(status);
+    StartWrite(&buffer_);
+  }
+
+ public:
+  void End(const grpc::Status& status) {
+    if (ended_.exchange(true)) return;
+    final_status_ = status;
+    snapshot_ = granq::Snapshot{};  // up to 125 MB at 10^6 particles: freed now
+    Finish(status);
+  }
+
+ private:
+  SimulationService& service_;
+  grpc::CallbackServerContext* const context_;
+  const Clock::time_point start_;
+  bool counted_ = false;
+  granq::v1::SnapshotChunk header_;
+  granq::Snapshot snapshot_;
+  int64_t first_ = 0;
+  grpc::ByteBuffer buffer_;
+  std::atomic<bool> cancelled_{false};
+  std::atomic<bool> ended_{false};
+  grpc::Status final_status_;
+};
+
+grpc::ServerWriteReactor<grpc::ByteBuffer>* SimulationService::GetSnapshot(
+    grpc::CallbackServerContext* context, const grpc::ByteBuffer* request) {
+  auto stream = std::make_shared<SnapshotStream>(*this, context);
+  stream->self_ = stream;
+  std::string bytes;
+  if (!Flatten(*request, &bytes)) bytes.clear();
+  SnapshotStream* raw = stream.get();
+  if (!executor_.Post([stream, bytes = std::move(bytes)] { stream->Begin(bytes); })) {
+    raw->End(grpc::Status(grpc::StatusCode::RESOURCE_EXHAUSTED, "granqd is busy; retry"));
+  }
+  return raw;
 }
 
 }  // namespace granq::server

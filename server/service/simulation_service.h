@@ -1,8 +1,17 @@
-// granq.v1.Simulation over gRPC (synchronous API): parses requests, calls the transport-free
-// JobManager, maps its Status once (ToGrpcStatus) and fills replies. No exception leaves a
-// handler. The caller's identity comes from the server, never from a request field.
+// granq.v1.Simulation over gRPC's callback API (docs/service.md). gRPC's threads only hand a
+// call over: each unary call runs on a bounded Executor (parse, authenticate, call the
+// transport-free JobManager, map its Status once with ToGrpcStatus, reply), and a telemetry
+// stream is a reactor that holds no thread while it waits: the FeedWaiter wakes it when its run
+// publishes. So 1000 open streams cost memory, not threads.
+//
+// Requests arrive as raw bytes and are parsed here, so that every malformed request gets
+// INVALID_ARGUMENT with a reason: not protobuf, invalid UTF-8 in a string, nesting deeper than
+// protobuf's limit, or a field this version does not know (unknown fields are never stored).
+// No exception leaves a handler. The caller's identity comes from the server, never from a
+// request field; a stream whose token is revoked (SIGHUP) ends with UNAUTHENTICATED.
 #pragma once
 
+#include <google/protobuf/stubs/logging.h>
 #include <grpcpp/grpcpp.h>
 
 #include <atomic>
@@ -11,6 +20,8 @@
 
 #include "granq/v1/simulation_service.grpc.pb.h"
 #include "service/auth.h"
+#include "service/executor.h"
+#include "service/feed_waiter.h"
 #include "service/job_manager.h"
 #include "service/metrics.h"
 
@@ -18,46 +29,88 @@ namespace granq::server {
 
 grpc::Status ToGrpcStatus(const Status& status);
 
-class SimulationService final : public granq::v1::Simulation::Service {
+// Parses a request message from its wire bytes, refusing anything protobuf would have to
+// guess at: INVALID_ARGUMENT names the message and what is wrong with it (including the path
+// and number of an unknown field).
+Status ParseRequest(const std::string& bytes, google::protobuf::Message* request);
+
+using SimulationRawService = granq::v1::Simulation::WithRawCallbackMethod_SubmitRun<
+    granq::v1::Simulation::WithRawCallbackMethod_GetRun<
+        granq::v1::Simulation::WithRawCallbackMethod_ListRuns<
+            granq::v1::Simulation::WithRawCallbackMethod_CancelRun<
+                granq::v1::Simulation::WithRawCallbackMethod_StreamTelemetry<
+                    granq::v1::Simulation::WithRawCallbackMethod_GetRdf<
+                        granq::v1::Simulation::WithRawCallbackMethod_ListSnapshots<
+                            granq::v1::Simulation::WithRawCallbackMethod_GetSnapshot<
+                                granq::v1::Simulation::Service>>>>>>>>;
+
+class SimulationService final : public SimulationRawService {
  public:
   // metrics may be null (no /metrics).
   SimulationService(JobManager& manager, const Authenticator& authenticator,
                     Metrics* metrics = nullptr);
+  // Waits for the work in flight (call after grpc::Server::Shutdown).
+  ~SimulationService() override;
 
-  grpc::Status SubmitRun(grpc::ServerContext* context, const granq::v1::SubmitRunRequest* request,
-                         granq::v1::Run* reply) override;
-  grpc::Status GetRun(grpc::ServerContext* context, const granq::v1::GetRunRequest* request,
-                      granq::v1::Run* reply) override;
-  grpc::Status ListRuns(grpc::ServerContext* context, const granq::v1::ListRunsRequest* request,
-                        granq::v1::ListRunsResponse* reply) override;
-  grpc::Status CancelRun(grpc::ServerContext* context, const granq::v1::CancelRunRequest* request,
-                         granq::v1::Run* reply) override;
-  grpc::Status StreamTelemetry(grpc::ServerContext* context,
-                               const granq::v1::StreamTelemetryRequest* request,
-                               grpc::ServerWriter<granq::v1::TelemetrySample>* writer) override;
-  grpc::Status GetRdf(grpc::ServerContext* context, const granq::v1::GetRdfRequest* request,
-                      granq::v1::RadialDistribution* reply) override;
-  grpc::Status ListSnapshots(grpc::ServerContext* context,
-                             const granq::v1::ListSnapshotsRequest* request,
-                             granq::v1::ListSnapshotsResponse* reply) override;
-  grpc::Status GetSnapshot(grpc::ServerContext* context,
-                           const granq::v1::GetSnapshotRequest* request,
-                           grpc::ServerWriter<granq::v1::SnapshotChunk>* writer) override;
+  grpc::ServerUnaryReactor* SubmitRun(grpc::CallbackServerContext* context,
+                                      const grpc::ByteBuffer* request,
+                                      grpc::ByteBuffer* reply) override;
+  grpc::ServerUnaryReactor* GetRun(grpc::CallbackServerContext* context,
+                                   const grpc::ByteBuffer* request,
+                                   grpc::ByteBuffer* reply) override;
+  grpc::ServerUnaryReactor* ListRuns(grpc::CallbackServerContext* context,
+                                     const grpc::ByteBuffer* request,
+                                     grpc::ByteBuffer* reply) override;
+  grpc::ServerUnaryReactor* CancelRun(grpc::CallbackServerContext* context,
+                                      const grpc::ByteBuffer* request,
+                                      grpc::ByteBuffer* reply) override;
+  grpc::ServerWriteReactor<grpc::ByteBuffer>* StreamTelemetry(
+      grpc::CallbackServerContext* context, const grpc::ByteBuffer* request) override;
+  grpc::ServerUnaryReactor* GetRdf(grpc::CallbackServerContext* context,
+                                   const grpc::ByteBuffer* request,
+                                   grpc::ByteBuffer* reply) override;
+  grpc::ServerUnaryReactor* ListSnapshots(grpc::CallbackServerContext* context,
+                                          const grpc::ByteBuffer* request,
+                                          grpc::ByteBuffer* reply) override;
+  grpc::ServerWriteReactor<grpc::ByteBuffer>* GetSnapshot(grpc::CallbackServerContext* context,
+                                                          const grpc::ByteBuffer* request) override;
+
+  // The tokens were reloaded: waiting streams check their caller now.
+  void TokensReloaded() { waiter_.WakeAll(); }
 
   // Particles per snapshot chunk: 9 doubles each, well under 1 MiB per message.
   static constexpr int kParticlesPerChunk = 12000;
   // Snapshot fetches served at once (each holds a whole snapshot in memory: 125 MB at 10^6).
   static constexpr int kMaxConcurrentSnapshots = 2;
+  // Handler threads, and calls that may wait for one before RESOURCE_EXHAUSTED.
+  static constexpr int kHandlerThreads = 8;
+  static constexpr size_t kMaxWaitingCalls = 4096;
 
  private:
-  std::atomic<int> snapshots_in_flight_{0};
-  // The authenticated caller, and if `run_id` is given, the run, when the caller may access it.
-  Result<Caller> Authenticate(grpc::ServerContext* context) const;
+  class TelemetryStream;
+  class SnapshotStream;
+  template <typename Request, typename Reply>
+  using Handler = std::function<Status(const Caller&, Request&, Reply*)>;
+
+  template <typename Request, typename Reply>
+  grpc::ServerUnaryReactor* Unary(grpc::CallbackServerContext* context,
+                                  const grpc::ByteBuffer* request_bytes,
+                                  grpc::ByteBuffer* reply_bytes, const char* method,
+                                  Handler<Request, Reply> handler);
+  // The authenticated caller of a call.
+  Result<Caller> Authenticate(const grpc::CallbackServerContext* context) const;
+  // May the caller access run `run_id`?
   Status Authorize(const Caller& caller, const std::string& run_id) const;
+  void Observe(const char* method, const grpc::Status& status, double seconds);
 
   JobManager& manager_;
   const Authenticator& authenticator_;
   Metrics* metrics_;
+  std::atomic<int> snapshots_in_flight_{0};
+  void (*previous_log_handler_)(google::protobuf::LogLevel, const char*, int,
+                                const std::string&) = nullptr;
+  FeedWaiter waiter_;
+  Executor executor_;  // last: destroyed (drained) first, while what its tasks use lives
 };
 
 }  // namespace granq::server

@@ -1,11 +1,45 @@
 #include "service/store_writer.h"
 
+#include <algorithm>
+#include <chrono>
 #include <utility>
 
 namespace granq::server {
 
-StoreWriter::StoreWriter(size_t max_pending)
-    : max_pending_(max_pending == 0 ? 1 : max_pending), thread_([this] { Loop(); }) {}
+void RunWithRetry(const std::function<void()>& task, const RetryPolicy& policy) {
+  using std::chrono::milliseconds;
+  milliseconds delay(50);
+  bool paused = false;
+  while (true) {
+    try {
+      task();
+      if (paused && policy.on_resume) policy.on_resume();
+      return;
+    } catch (const WritesAbandoned&) {
+      throw;
+    } catch (const std::exception& e) {
+      const auto reason = policy.classify ? policy.classify(e) : std::nullopt;
+      if (!reason) throw;
+      if (policy.abandoned && policy.abandoned()) {
+        throw WritesAbandoned("granqd is shutting down while writes fail: " + *reason);
+      }
+      if (!paused && policy.on_pause) policy.on_pause(*reason);
+      paused = true;
+    }
+    // Sleep in short slices, so that a shutdown does not wait out a long delay.
+    const auto until = std::chrono::steady_clock::now() + delay;
+    while (std::chrono::steady_clock::now() < until) {
+      if (policy.abandoned && policy.abandoned()) break;
+      std::this_thread::sleep_for(std::min(milliseconds(50), delay));
+    }
+    delay = std::min(delay * 2, milliseconds(2000));
+  }
+}
+
+StoreWriter::StoreWriter(size_t max_pending, RetryPolicy policy)
+    : max_pending_(max_pending == 0 ? 1 : max_pending),
+      policy_(std::move(policy)),
+      thread_([this] { Loop(); }) {}
 
 StoreWriter::~StoreWriter() {
   {
@@ -49,7 +83,7 @@ void StoreWriter::Loop() {
     changed_.notify_all();  // a slot is free for Post()
     std::exception_ptr failure;
     try {
-      task();
+      RunWithRetry(task, policy_);
     } catch (...) {
       failure = std::current_exception();
     }

@@ -10,34 +10,48 @@ std::shared_ptr<TelemetryHub::Channel> TelemetryHub::Get(const std::string& run_
   return channel;
 }
 
-void TelemetryHub::Open(const std::string& run_id, int64_t next_seq) {
+void TelemetryHub::SetListener(std::function<void(const std::string& run_id)> listener) {
   std::lock_guard lock(mutex_);
-  auto channel = Get(run_id);
-  if (channel->next_seq != next_seq) channel->tail.clear();
-  channel->next_seq = next_seq;
-  channel->open = true;
-  ++channel->version;
-  channel->changed.notify_all();
+  listener_ = std::move(listener);
+}
+
+void TelemetryHub::Open(const std::string& run_id, int64_t next_seq) {
+  {
+    std::lock_guard lock(mutex_);
+    auto channel = Get(run_id);
+    if (channel->next_seq != next_seq) channel->tail.clear();
+    channel->next_seq = next_seq;
+    channel->open = true;
+    ++channel->version;
+    channel->changed.notify_all();
+  }
+  if (listener_) listener_(run_id);
 }
 
 void TelemetryHub::Publish(const std::string& run_id, const granq::v1::TelemetrySample& sample) {
-  std::lock_guard lock(mutex_);
-  auto channel = Get(run_id);
-  channel->tail.push_back(sample);
-  if (channel->tail.size() > kTail) channel->tail.pop_front();
-  channel->next_seq = sample.seq() + 1;
-  channel->changed.notify_all();
+  {
+    std::lock_guard lock(mutex_);
+    auto channel = Get(run_id);
+    channel->tail.push_back(sample);
+    if (channel->tail.size() > kTail) channel->tail.pop_front();
+    channel->next_seq = sample.seq() + 1;
+    channel->changed.notify_all();
+  }
+  if (listener_) listener_(run_id);
 }
 
 void TelemetryHub::Close(const std::string& run_id) {
-  std::lock_guard lock(mutex_);
-  auto it = channels_.find(run_id);
-  if (it == channels_.end()) return;
-  // Every sample is in the store by now (the run flushed before closing): drop the tail.
-  it->second->open = false;
-  ++it->second->version;
-  it->second->changed.notify_all();
-  channels_.erase(it);
+  {
+    std::lock_guard lock(mutex_);
+    auto it = channels_.find(run_id);
+    if (it == channels_.end()) return;
+    // Every sample is in the store by now (the run flushed before closing): drop the tail.
+    it->second->open = false;
+    ++it->second->version;
+    it->second->changed.notify_all();
+    channels_.erase(it);
+  }
+  if (listener_) listener_(run_id);
 }
 
 TelemetryHub::Read TelemetryHub::ReadFrom(const std::string& run_id, int64_t from_seq, size_t limit,
@@ -65,16 +79,6 @@ TelemetryHub::Read TelemetryHub::ReadFrom(const std::string& run_id, int64_t fro
     if (sample.seq() >= from_seq) read.samples.push_back(sample);
   }
   return read;
-}
-
-int TelemetryHub::subscribers() const {
-  std::lock_guard lock(mutex_);
-  return subscribers_;
-}
-
-void TelemetryHub::AddSubscriber(int delta) {
-  std::lock_guard lock(mutex_);
-  subscribers_ += delta;
 }
 
 }  // namespace granq::server

@@ -1,14 +1,16 @@
-// Live fan-out of telemetry samples to any number of subscribers per run (STYLE.md 2.7).
+// Live fan-out of telemetry samples to any number of subscribers per run (docs/service.md).
 // The simulation only appends to a per-run channel under a short lock and never waits for a
 // reader; readers copy what they need and catch up from the store for anything older than the
 // channel's in-memory tail, so a slow subscriber never slows the run and never sees a gap.
-// Thread-safe.
+// Readers either block in ReadFrom (a thread each) or register with a listener that hears of
+// every change (FeedWaiter, no thread per reader). Thread-safe.
 #pragma once
 
 #include <chrono>
 #include <condition_variable>
 #include <cstdint>
 #include <deque>
+#include <functional>
 #include <map>
 #include <memory>
 #include <mutex>
@@ -23,6 +25,13 @@ class TelemetryHub {
  public:
   // Samples kept in memory per run; older ones are read back from the store.
   static constexpr size_t kTail = 4096;
+  // Sequence numbers stay below 2^53, so that JSON readers hold them exactly (a run has at most
+  // 10^12 steps); a from_seq or Last-Event-ID beyond is refused.
+  static constexpr int64_t kMaxSeq = int64_t{1} << 53;
+
+  // Called (outside the hub's lock, on the publishing thread) after each Publish, Open and
+  // Close with the run's id; must be cheap. Set once, before the hub is shared.
+  void SetListener(std::function<void(const std::string& run_id)> listener);
 
   // Publishes a sample (seq must follow the previous one of the run).
   void Publish(const std::string& run_id, const granq::v1::TelemetrySample& sample);
@@ -42,9 +51,6 @@ class TelemetryHub {
   Read ReadFrom(const std::string& run_id, int64_t from_seq, size_t limit,
                 std::chrono::milliseconds wait);
 
-  int subscribers() const;
-  void AddSubscriber(int delta);
-
  private:
   struct Channel {
     std::deque<granq::v1::TelemetrySample> tail;
@@ -57,7 +63,7 @@ class TelemetryHub {
 
   mutable std::mutex mutex_;
   std::map<std::string, std::shared_ptr<Channel>> channels_;
-  int subscribers_ = 0;
+  std::function<void(const std::string&)> listener_;
 };
 
 }  // namespace granq::server

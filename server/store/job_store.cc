@@ -20,15 +20,27 @@ using sqlite::ScopedReset;
 using sqlite::Statement;
 using sqlite::Transaction;
 
-// Forward-only migrations: kMigrations[v] takes a database from user_version v to v + 1. Each
-// runs in one transaction together with its PRAGMA user_version, so a crash mid-migration
-// leaves the previous version intact. Never edit a released entry; append a new one.
+// Forward-only migrations: kMigrations[v] takes a database from user_version v to v + 1: its SQL,
+// then (if any) a conversion of the rows. Each runs in one transaction together with its
+// PRAGMA user_version, so a crash mid-migration leaves the previous version intact. Never edit
+// a released entry; append a new one.
 //
-// runs.run is the serialized granq.v1.Run (lossless, and new proto fields need no migration);
-// owner, state and submit_order are copied into columns only so that they can be queried.
-constexpr std::array<const char*, JobStore::kSchemaVersion> kMigrations = {
+// runs.run is the serialized granq.v1.Run without its spec (lossless, and new proto fields need
+// no migration); owner, state and submit_order are copied into columns only so that they can be
+// queried. run_specs holds each run's spec once: `spec` without the inline initial arrays (what
+// every view shows) and `inline_initial` (a granq.v1.InitialState with just those arrays, NULL
+// if the spec has none), so that a progress update rewrites a few hundred bytes, never 10^7
+// particles. request_id and request_sha256 are a submit's idempotency key and what it asked for.
+struct Migration {
+  const char* sql;
+  void (*convert)(Database& db);
+};
+
+void SplitSpecsOutOfRuns(Database& db);
+
+constexpr std::array<Migration, JobStore::kSchemaVersion> kMigrations = {{
     // v0 -> v1
-    R"sql(
+    {R"sql(
 CREATE TABLE runs (
   id TEXT NOT NULL PRIMARY KEY,
   submit_order INTEGER NOT NULL UNIQUE,
@@ -61,7 +73,20 @@ CREATE TABLE artifacts (
   PRIMARY KEY (run_id, kind, idx)
 );
 )sql",
-};
+     nullptr},
+    // v1 -> v2: specs apart from the runs' mutable fields; idempotency keys of submits.
+    {R"sql(
+CREATE TABLE run_specs (
+  run_id TEXT NOT NULL PRIMARY KEY REFERENCES runs (id),
+  spec BLOB NOT NULL,
+  inline_initial BLOB
+);
+ALTER TABLE runs ADD COLUMN request_id TEXT;
+ALTER TABLE runs ADD COLUMN request_sha256 TEXT;
+CREATE UNIQUE INDEX runs_by_request ON runs (owner, request_id) WHERE request_id IS NOT NULL;
+)sql",
+     SplitSpecsOutOfRuns},
+}};
 
 constexpr int kDefaultPageSize = 50;
 constexpr int kMaxPageSize = 1000;
@@ -74,6 +99,15 @@ constexpr const char* kInsertTelemetrySql =
     "INSERT INTO telemetry (run_id, seq, sample) VALUES (?1, ?2, ?3)";
 constexpr const char* kReadTelemetrySql =
     "SELECT sample FROM telemetry WHERE run_id = ?1 AND seq >= ?2 ORDER BY seq LIMIT ?3";
+// Ended runs (SUCCEEDED, FAILED, CANCELLED: ?5..?7) are final.
+constexpr const char* kUpdateRunSql =
+    "UPDATE runs SET owner = ?2, state = ?3, run = ?4 WHERE id = ?1 AND state NOT IN (?5, ?6, ?7)";
+// A run as the views read it: its row, its spec without arrays, whether it has arrays.
+constexpr const char* kRunColumns =
+    "SELECT r.run, s.spec, s.inline_initial IS NOT NULL, r.submit_order FROM runs r "
+    "JOIN run_specs s ON s.run_id = r.id ";
+constexpr const char* kFindSubmitSql =
+    "SELECT id, request_sha256 FROM runs WHERE owner = ?1 AND request_id = ?2";
 
 std::string Serialize(const google::protobuf::MessageLite& message) {
   std::string bytes;
@@ -92,6 +126,59 @@ Message Parse(std::string_view bytes, std::string_view what) {
   return message;
 }
 
+// The run's own fields, serialized without its spec (stored once, in run_specs).
+std::string SerializeWithoutSpec(const granq::v1::Run& run) {
+  if (!run.has_spec()) return Serialize(run);
+  granq::v1::Run copy;
+  copy.CopyFrom(run);  // callers' runs carry a basic spec at most: a small copy
+  copy.clear_spec();
+  return Serialize(copy);
+}
+
+// Stores a spec in run_specs, its inline arrays apart; `spec` is left as it was.
+void InsertSpec(Database& db, const std::string& run_id, granq::v1::RunSpec* spec) {
+  granq::v1::InitialState arrays;
+  const bool has_initial = spec->has_initial();  // mutable_initial() would set it
+  if (has_initial) SwapInlineArrays(spec->mutable_initial(), &arrays);
+  const std::string basic = Serialize(*spec);
+  const std::string inline_bytes = HasInlineArrays(arrays) ? Serialize(arrays) : "";
+  if (has_initial) SwapInlineArrays(spec->mutable_initial(), &arrays);
+  Statement insert(db, "INSERT INTO run_specs (run_id, spec, inline_initial) VALUES (?1, ?2, ?3)");
+  insert.Bind(1, run_id);
+  insert.Bind(2, Blob{basic});
+  if (inline_bytes.empty()) {
+    insert.BindNull(3);
+  } else {
+    insert.Bind(3, Blob{inline_bytes});
+  }
+  insert.Execute();
+}
+
+// v1 -> v2: every run's spec moves from its row to run_specs.
+void SplitSpecsOutOfRuns(Database& db) {
+  Statement select(db, "SELECT id, run FROM runs");
+  Statement update(db, "UPDATE runs SET run = ?2 WHERE id = ?1");
+  while (select.Step()) {
+    const std::string id = select.ColumnText(0);
+    auto run = Parse<granq::v1::Run>(select.ColumnBlob(1), "run");
+    InsertSpec(db, id, run.mutable_spec());
+    run.clear_spec();
+    const std::string bytes = Serialize(run);
+    ScopedReset reset(update);
+    update.Bind(1, id);
+    update.Bind(2, Blob{bytes});
+    update.Execute();
+  }
+}
+
+// Columns of kRunColumns: the run with its basic spec.
+granq::v1::Run ReadRun(const Statement& row) {
+  auto run = Parse<granq::v1::Run>(row.ColumnBlob(0), "run");
+  *run.mutable_spec() = Parse<granq::v1::RunSpec>(row.ColumnBlob(1), "run spec");
+  run.set_inline_initial_omitted(row.ColumnInt(2) != 0);
+  return run;
+}
+
 // The page token is the submit_order of the last run on the previous page, in decimal.
 int64_t ParsePageToken(const std::string& token) {
   if (token.empty()) return std::numeric_limits<int64_t>::max();
@@ -99,7 +186,8 @@ int64_t ParsePageToken(const std::string& token) {
   const char* end = token.data() + token.size();
   const auto [ptr, ec] = std::from_chars(token.data(), end, value);
   if (ec != std::errc() || ptr != end || value <= 0 || token.front() == '+') {
-    throw StoreError("invalid page_token \"" + token + "\"");
+    // Not echoed: a token is the client's bytes, of any size.
+    throw StoreError("invalid page_token (pass the next_page_token of the previous page)");
   }
   return value;
 }
@@ -128,12 +216,23 @@ Artifact ReadArtifact(const Statement& row) {
 constexpr const char* kArtifactColumns =
     "SELECT run_id, kind, idx, step, time, particles, path, bytes, sha256 FROM artifacts ";
 
-std::vector<granq::v1::Run> ReadRuns(Statement& statement) {
-  std::vector<granq::v1::Run> runs;
-  while (statement.Step()) {
-    runs.push_back(Parse<granq::v1::Run>(statement.ColumnBlob(0), "run"));
-  }
-  return runs;
+void UpsertArtifact(Database& db, const Artifact& artifact) {
+  Statement upsert(db,
+                   "INSERT INTO artifacts (run_id, kind, idx, step, time, particles, path, bytes, "
+                   "sha256) VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9) "
+                   "ON CONFLICT (run_id, kind, idx) DO UPDATE SET step = excluded.step, "
+                   "time = excluded.time, particles = excluded.particles, path = excluded.path, "
+                   "bytes = excluded.bytes, sha256 = excluded.sha256");
+  upsert.Bind(1, artifact.run_id);
+  upsert.Bind(2, artifact.kind);
+  upsert.Bind(3, artifact.index);
+  upsert.Bind(4, artifact.step);
+  upsert.Bind(5, artifact.time);
+  upsert.Bind(6, artifact.particles);
+  upsert.Bind(7, artifact.path);
+  upsert.Bind(8, artifact.bytes);
+  upsert.Bind(9, artifact.sha256);
+  upsert.Execute();
 }
 
 // Brings the schema to kSchemaVersion. Reading user_version inside BEGIN IMMEDIATE means two
@@ -151,7 +250,9 @@ void Migrate(Database& db) {
   }
   if (version == JobStore::kSchemaVersion) return;  // nothing written; the destructor ends it
   for (int64_t v = version; v < JobStore::kSchemaVersion; ++v) {
-    db.Exec(kMigrations[static_cast<size_t>(v)]);
+    const Migration& migration = kMigrations[static_cast<size_t>(v)];
+    db.Exec(migration.sql);
+    if (migration.convert != nullptr) migration.convert(db);
     db.Exec("PRAGMA user_version = " + std::to_string(v + 1));
   }
   transaction.Commit();
@@ -181,11 +282,13 @@ class WriteTimer {
 }  // namespace
 
 struct JobStore::Impl {
-  explicit Impl(const std::filesystem::path& path)
-      : db(OpenMigrated(path)),
+  explicit Impl(const std::filesystem::path& file)
+      : path(file),
+        db(OpenMigrated(file)),
         telemetry_count(db, kTelemetryCountSql),
         insert_telemetry(db, kInsertTelemetrySql),
-        read_telemetry(db, kReadTelemetrySql) {}
+        read_telemetry(db, kReadTelemetrySql),
+        update_run(db, kUpdateRunSql) {}
 
   int64_t TelemetryCountLocked(const std::string& run_id) {
     ScopedReset reset(telemetry_count);
@@ -193,21 +296,70 @@ struct JobStore::Impl {
     return telemetry_count.Step() ? telemetry_count.ColumnInt64(0) : 0;
   }
 
+  // Appends samples (contiguous seqs, checked row by row) inside the caller's transaction.
+  void AppendTelemetryLocked(const std::string& run_id,
+                             std::span<const granq::v1::TelemetrySample> samples) {
+    const int64_t count = TelemetryCountLocked(run_id);
+    for (size_t i = 0; i < samples.size(); ++i) {
+      // Checked as the rows go in, so a bad seq late in the batch also undoes the earlier rows:
+      // the transaction rolls back and the batch is all or nothing.
+      const int64_t expected = count + static_cast<int64_t>(i);
+      if (samples[i].seq() != expected) {
+        throw StoreError("AppendTelemetry: run \"" + run_id + "\" sample " + std::to_string(i) +
+                         " has seq " + std::to_string(samples[i].seq()) + ", expected " +
+                         std::to_string(expected) + " (" + std::to_string(count) +
+                         " samples stored; seqs must continue contiguously)");
+      }
+      const std::string bytes = Serialize(samples[i]);
+      ScopedReset reset(insert_telemetry);
+      insert_telemetry.Bind(1, run_id);
+      insert_telemetry.Bind(2, expected);
+      insert_telemetry.Bind(3, Blob{bytes});
+      insert_telemetry.Execute();
+    }
+  }
+
+  void UpdateRunLocked(const granq::v1::Run& run) {
+    const std::string bytes = SerializeWithoutSpec(run);
+    {
+      ScopedReset reset(update_run);
+      update_run.Bind(1, run.id());
+      update_run.Bind(2, run.owner());
+      update_run.Bind(3, static_cast<int>(run.state()));
+      update_run.Bind(4, Blob{bytes});
+      update_run.Bind(5, static_cast<int>(granq::v1::SUCCEEDED));
+      update_run.Bind(6, static_cast<int>(granq::v1::FAILED));
+      update_run.Bind(7, static_cast<int>(granq::v1::CANCELLED));
+      update_run.Execute();
+    }
+    if (db.Changes() > 0) return;
+    Statement state(db, "SELECT state FROM runs WHERE id = ?1");
+    state.Bind(1, run.id());
+    if (!state.Step()) throw StoreError("UpdateRun: no run \"" + run.id() + "\"");
+    throw StoreError(
+        "UpdateRun: run \"" + run.id() + "\" has ended (" +
+        granq::v1::RunState_Name(static_cast<granq::v1::RunState>(state.ColumnInt(0))) +
+        "); its state is final");
+  }
+
   mutable std::mutex mu;
   std::function<void(double)> write_observer;
+  const std::filesystem::path path;
   // Declared before the statements, so that they are finalized before the connection closes.
   Database db;
   // Prepared once: the hot calls (a sample batch per telemetry period, stream replays).
   Statement telemetry_count;
   Statement insert_telemetry;
   Statement read_telemetry;
+  Statement update_run;
 };
 
 std::unique_ptr<JobStore> JobStore::Open(const std::filesystem::path& path) {
   try {
     return std::unique_ptr<JobStore>(new JobStore(std::make_unique<Impl>(path)));
   } catch (const StoreError& e) {
-    throw StoreError("cannot open job database " + path.string() + ": " + e.what());
+    throw StoreError("cannot open job database " + path.string() + ": " + e.what(), e.sqlite_code(),
+                     e.reason());
   }
 }
 
@@ -220,45 +372,101 @@ int JobStore::schema_version() const {
   return static_cast<int>(impl_->db.QueryInt64("PRAGMA user_version"));
 }
 
-void JobStore::InsertRun(const granq::v1::Run& run) {
+const std::filesystem::path& JobStore::path() const { return impl_->path; }
+
+InsertOutcome JobStore::InsertRun(granq::v1::Run run, const SubmitKey* key,
+                                  const Artifact* initial) {
   if (run.id().empty()) throw StoreError("InsertRun: the run has no id");
+  granq::v1::RunSpec spec;
+  spec.Swap(run.mutable_spec());
+  run.clear_spec();
   const std::string bytes = Serialize(run);
   std::lock_guard lock(impl_->mu);
   WriteTimer timer(impl_->write_observer);
+  Transaction transaction(impl_->db);
+  if (key != nullptr) {
+    Statement earlier(impl_->db, kFindSubmitSql);
+    earlier.Bind(1, run.owner());
+    earlier.Bind(2, key->request_id);
+    if (earlier.Step()) return {false, earlier.ColumnText(0), earlier.ColumnText(1)};
+  }
   Statement exists(impl_->db, "SELECT 1 FROM runs WHERE id = ?1");
   exists.Bind(1, run.id());
   if (exists.Step()) throw StoreError("InsertRun: run \"" + run.id() + "\" already exists");
   // submit_order is assigned here, one more than any before it; the UNIQUE index makes MAX cheap
-  // and the mutex (plus the implicit write transaction) makes it monotonic.
-  Statement insert(impl_->db,
-                   "INSERT INTO runs (id, submit_order, owner, state, run) VALUES "
-                   "(?1, (SELECT COALESCE(MAX(submit_order), 0) + 1 FROM runs), ?2, ?3, ?4)");
+  // and the mutex (plus the write transaction) makes it monotonic.
+  Statement insert(
+      impl_->db,
+      "INSERT INTO runs (id, submit_order, owner, state, run, request_id, "
+      "request_sha256) VALUES ("
+      "?1, (SELECT COALESCE(MAX(submit_order), 0) + 1 FROM runs), ?2, ?3, ?4, ?5, ?6)");
   insert.Bind(1, run.id());
   insert.Bind(2, run.owner());
   insert.Bind(3, static_cast<int>(run.state()));
   insert.Bind(4, Blob{bytes});
+  if (key != nullptr) {
+    insert.Bind(5, key->request_id);
+    insert.Bind(6, key->request_sha256);
+  } else {
+    insert.BindNull(5);
+    insert.BindNull(6);
+  }
   insert.Execute();
+  InsertSpec(impl_->db, run.id(), &spec);
+  if (initial != nullptr) UpsertArtifact(impl_->db, *initial);
+  transaction.Commit();
+  return {true, run.id(), key != nullptr ? key->request_sha256 : ""};
+}
+
+std::optional<InsertOutcome> JobStore::FindSubmit(const std::string& owner,
+                                                  const std::string& request_id) const {
+  std::lock_guard lock(impl_->mu);
+  Statement earlier(impl_->db, kFindSubmitSql);
+  earlier.Bind(1, owner);
+  earlier.Bind(2, request_id);
+  if (!earlier.Step()) return std::nullopt;
+  return InsertOutcome{false, earlier.ColumnText(0), earlier.ColumnText(1)};
 }
 
 void JobStore::UpdateRun(const granq::v1::Run& run) {
-  const std::string bytes = Serialize(run);
   std::lock_guard lock(impl_->mu);
   WriteTimer timer(impl_->write_observer);
-  Statement update(impl_->db, "UPDATE runs SET owner = ?2, state = ?3, run = ?4 WHERE id = ?1");
-  update.Bind(1, run.id());
-  update.Bind(2, run.owner());
-  update.Bind(3, static_cast<int>(run.state()));
-  update.Bind(4, Blob{bytes});
-  update.Execute();
-  if (impl_->db.Changes() == 0) throw StoreError("UpdateRun: no run \"" + run.id() + "\"");
+  impl_->UpdateRunLocked(run);
 }
 
-std::optional<granq::v1::Run> JobStore::GetRun(const std::string& id) const {
+std::optional<granq::v1::Run> JobStore::GetRun(const std::string& id, RunView view) const {
   std::lock_guard lock(impl_->mu);
-  Statement select(impl_->db, "SELECT run FROM runs WHERE id = ?1");
+  Statement select(impl_->db, std::string(kRunColumns) + "WHERE r.id = ?1");
   select.Bind(1, id);
   if (!select.Step()) return std::nullopt;
-  return Parse<granq::v1::Run>(select.ColumnBlob(0), "run");
+  granq::v1::Run run = ReadRun(select);
+  if (view == RunView::kFull && run.inline_initial_omitted()) {
+    Statement arrays(impl_->db, "SELECT inline_initial FROM run_specs WHERE run_id = ?1");
+    arrays.Bind(1, id);
+    if (arrays.Step()) {
+      auto inline_initial =
+          Parse<granq::v1::InitialState>(arrays.ColumnBlob(0), "inline initial state");
+      SwapInlineArrays(&inline_initial, run.mutable_spec()->mutable_initial());
+    }
+    run.set_inline_initial_omitted(false);
+  }
+  return run;
+}
+
+std::optional<granq::v1::RunState> JobStore::GetRunState(const std::string& id) const {
+  std::lock_guard lock(impl_->mu);
+  Statement select(impl_->db, "SELECT state FROM runs WHERE id = ?1");
+  select.Bind(1, id);
+  if (!select.Step()) return std::nullopt;
+  return static_cast<granq::v1::RunState>(select.ColumnInt(0));
+}
+
+std::optional<granq::v1::RunSpec> JobStore::GetRunSpec(const std::string& id) const {
+  auto run = GetRun(id, RunView::kFull);
+  if (!run) return std::nullopt;
+  granq::v1::RunSpec spec;
+  spec.Swap(run->mutable_spec());
+  return spec;
 }
 
 std::vector<granq::v1::Run> JobStore::ListRuns(const ListQuery& query,
@@ -266,10 +474,10 @@ std::vector<granq::v1::Run> JobStore::ListRuns(const ListQuery& query,
   const int64_t before = ParsePageToken(query.page_token);
   const int page_size = ClampPageSize(query.page_size);
 
-  std::string sql = "SELECT run, submit_order FROM runs WHERE submit_order < ?";
-  if (query.owner.has_value()) sql += " AND owner = ?";
-  if (query.state != granq::v1::RUN_STATE_UNSPECIFIED) sql += " AND state = ?";
-  sql += " ORDER BY submit_order DESC LIMIT ?";  // one extra row says whether a next page exists
+  std::string sql = std::string(kRunColumns) + "WHERE r.submit_order < ?";
+  if (query.owner.has_value()) sql += " AND r.owner = ?";
+  if (query.state != granq::v1::RUN_STATE_UNSPECIFIED) sql += " AND r.state = ?";
+  sql += " ORDER BY r.submit_order DESC LIMIT ?";  // one extra row says whether a next page exists
 
   std::lock_guard lock(impl_->mu);
   Statement select(impl_->db, sql);
@@ -289,8 +497,8 @@ std::vector<granq::v1::Run> JobStore::ListRuns(const ListQuery& query,
       more = true;
       break;
     }
-    runs.push_back(Parse<granq::v1::Run>(select.ColumnBlob(0), "run"));
-    last_order = select.ColumnInt64(1);
+    runs.push_back(ReadRun(select));
+    last_order = select.ColumnInt64(3);
   }
   if (next_page_token != nullptr) *next_page_token = more ? std::to_string(last_order) : "";
   return runs;
@@ -298,38 +506,38 @@ std::vector<granq::v1::Run> JobStore::ListRuns(const ListQuery& query,
 
 std::vector<granq::v1::Run> JobStore::RunsInState(granq::v1::RunState state) const {
   std::lock_guard lock(impl_->mu);
-  Statement select(impl_->db, "SELECT run FROM runs WHERE state = ?1 ORDER BY submit_order");
+  Statement select(impl_->db,
+                   std::string(kRunColumns) + "WHERE r.state = ?1 ORDER BY r.submit_order");
   select.Bind(1, static_cast<int>(state));
-  return ReadRuns(select);
+  std::vector<granq::v1::Run> runs;
+  while (select.Step()) runs.push_back(ReadRun(select));
+  return runs;
 }
 
 void JobStore::AppendTelemetry(const std::string& run_id,
                                std::span<const granq::v1::TelemetrySample> samples) {
   if (samples.empty()) return;
-  std::vector<std::string> bytes;
-  bytes.reserve(samples.size());
-  for (const auto& sample : samples) bytes.push_back(Serialize(sample));
-
   std::lock_guard lock(impl_->mu);
   WriteTimer timer(impl_->write_observer);
   Transaction transaction(impl_->db);
-  const int64_t count = impl_->TelemetryCountLocked(run_id);
-  Statement& insert = impl_->insert_telemetry;
-  for (size_t i = 0; i < samples.size(); ++i) {
-    // Checked as the rows go in, so a bad seq late in the batch also undoes the earlier rows:
-    // the transaction rolls back and the batch is all or nothing.
-    const int64_t expected = count + static_cast<int64_t>(i);
-    if (samples[i].seq() != expected) {
-      throw StoreError("AppendTelemetry: run \"" + run_id + "\" sample " + std::to_string(i) +
-                       " has seq " + std::to_string(samples[i].seq()) + ", expected " +
-                       std::to_string(expected) + " (" + std::to_string(count) +
-                       " samples stored; seqs must continue contiguously)");
-    }
-    ScopedReset reset(insert);
-    insert.Bind(1, run_id);
-    insert.Bind(2, expected);
-    insert.Bind(3, Blob{bytes[i]});
-    insert.Execute();
+  impl_->AppendTelemetryLocked(run_id, samples);
+  transaction.Commit();
+}
+
+void JobStore::RecordProgress(const granq::v1::Run& run,
+                              std::span<const granq::v1::TelemetrySample> samples) {
+  std::lock_guard lock(impl_->mu);
+  WriteTimer timer(impl_->write_observer);
+  Transaction transaction(impl_->db);
+  impl_->AppendTelemetryLocked(run.id(), samples);
+  const int64_t stored = impl_->TelemetryCountLocked(run.id());
+  if (run.telemetry_samples() == stored) {
+    impl_->UpdateRunLocked(run);
+  } else {
+    granq::v1::Run counted;
+    counted.CopyFrom(run);
+    counted.set_telemetry_samples(stored);
+    impl_->UpdateRunLocked(counted);
   }
   transaction.Commit();
 }
@@ -386,22 +594,7 @@ std::optional<granq::v1::RadialDistribution> JobStore::GetRdf(const std::string&
 void JobStore::PutArtifact(const Artifact& artifact) {
   std::lock_guard lock(impl_->mu);
   WriteTimer timer(impl_->write_observer);
-  Statement upsert(impl_->db,
-                   "INSERT INTO artifacts (run_id, kind, idx, step, time, particles, path, bytes, "
-                   "sha256) VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9) "
-                   "ON CONFLICT (run_id, kind, idx) DO UPDATE SET step = excluded.step, "
-                   "time = excluded.time, particles = excluded.particles, path = excluded.path, "
-                   "bytes = excluded.bytes, sha256 = excluded.sha256");
-  upsert.Bind(1, artifact.run_id);
-  upsert.Bind(2, artifact.kind);
-  upsert.Bind(3, artifact.index);
-  upsert.Bind(4, artifact.step);
-  upsert.Bind(5, artifact.time);
-  upsert.Bind(6, artifact.particles);
-  upsert.Bind(7, artifact.path);
-  upsert.Bind(8, artifact.bytes);
-  upsert.Bind(9, artifact.sha256);
-  upsert.Execute();
+  UpsertArtifact(impl_->db, artifact);
 }
 
 std::vector<Artifact> JobStore::ListArtifacts(const std::string& run_id,
@@ -427,20 +620,12 @@ std::optional<Artifact> JobStore::LatestArtifact(const std::string& run_id,
   return ReadArtifact(select);
 }
 
-std::string Sha256Hex(std::string_view data) {
-  std::array<unsigned char, EVP_MAX_MD_SIZE> digest{};
-  unsigned int size = 0;
-  if (EVP_Digest(data.data(), data.size(), digest.data(), &size, EVP_sha256(), nullptr) != 1) {
-    throw StoreError("SHA-256 failed (OpenSSL EVP_Digest)");
-  }
-  static constexpr char kHex[] = "0123456789abcdef";
-  std::string hex;
-  hex.reserve(2 * size);
-  for (unsigned int i = 0; i < size; ++i) {
-    hex.push_back(kHex[digest[i] >> 4]);
-    hex.push_back(kHex[digest[i] & 0xf]);
-  }
-  return hex;
+std::vector<std::string> JobStore::AllArtifactPaths() const {
+  std::lock_guard lock(impl_->mu);
+  Statement select(impl_->db, "SELECT path FROM artifacts");
+  std::vector<std::string> paths;
+  while (select.Step()) paths.push_back(select.ColumnText(0));
+  return paths;
 }
 
 std::map<granq::v1::RunState, int64_t> JobStore::CountRunsByState() const {
@@ -455,6 +640,33 @@ std::map<granq::v1::RunState, int64_t> JobStore::CountRunsByState() const {
 void JobStore::SetWriteObserver(std::function<void(double)> observer) {
   std::lock_guard lock(impl_->mu);
   impl_->write_observer = std::move(observer);
+}
+
+void SwapInlineArrays(granq::v1::InitialState* from, granq::v1::InitialState* to) {
+  from->mutable_positions()->Swap(to->mutable_positions());
+  from->mutable_velocities()->Swap(to->mutable_velocities());
+  from->mutable_angular_velocities()->Swap(to->mutable_angular_velocities());
+}
+
+bool HasInlineArrays(const granq::v1::InitialState& initial) {
+  return initial.positions_size() > 0 || initial.velocities_size() > 0 ||
+         initial.angular_velocities_size() > 0;
+}
+
+std::string Sha256Hex(std::string_view data) {
+  std::array<unsigned char, EVP_MAX_MD_SIZE> digest{};
+  unsigned int size = 0;
+  if (EVP_Digest(data.data(), data.size(), digest.data(), &size, EVP_sha256(), nullptr) != 1) {
+    throw StoreError("SHA-256 failed (OpenSSL EVP_Digest)");
+  }
+  static constexpr char kHex[] = "0123456789abcdef";
+  std::string hex;
+  hex.reserve(2 * size);
+  for (unsigned int i = 0; i < size; ++i) {
+    hex.push_back(kHex[digest[i] >> 4]);
+    hex.push_back(kHex[digest[i] & 0xf]);
+  }
+  return hex;
 }
 
 }  // namespace granq::server

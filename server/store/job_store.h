@@ -1,7 +1,11 @@
-// Durable job metadata in SQLite (STYLE.md 2.10): runs, their telemetry samples, g(r), and the
+// Durable job metadata in SQLite (docs/service.md): runs, their telemetry samples, g(r), and the
 // index of snapshot and checkpoint files that the daemon names itself under its data dir.
 // WAL journal, synchronous=FULL (a run is durable before SubmitRun returns), busy timeout,
 // schema version in PRAGMA user_version with forward-only migrations.
+//
+// A run's spec is stored once, at InsertRun, apart from the run's mutable fields (state,
+// progress, warnings), so that the frequent progress writes and reads never copy or parse the
+// up to 10^7 particles of an inline initial state. Views choose whether those arrays come back.
 // Thread-safe: one connection, calls serialised by an internal mutex.
 #pragma once
 
@@ -23,10 +27,22 @@ namespace granq::server {
 
 class StoreError : public std::runtime_error {
  public:
-  using std::runtime_error::runtime_error;
+  // sqlite_code: SQLite's extended result code (0 if the error is not SQLite's); reason: its
+  // text without any SQL, fit for a client ("database or disk is full").
+  explicit StoreError(const std::string& message, int sqlite_code = 0, std::string reason = "")
+      : std::runtime_error(message), sqlite_code_(sqlite_code), reason_(std::move(reason)) {}
+  int sqlite_code() const { return sqlite_code_; }
+  const std::string& reason() const { return reason_; }
+  // A failure of the storage itself (disk or quota full, I/O error, read-only or busy file),
+  // which a retry can get past once the operator frees space; not a broken invariant.
+  bool storage_failure() const;
+
+ private:
+  int sqlite_code_;
+  std::string reason_;
 };
 
-// A file the daemon wrote for a run: kind "snapshot" or "checkpoint".
+// A file the daemon wrote for a run: kind "snapshot", "checkpoint" or "initial".
 struct Artifact {
   std::string run_id;
   std::string kind;
@@ -46,28 +62,64 @@ struct ListQuery {
   std::string page_token;  // opaque, from the previous page
 };
 
+// How much of the spec a Run read from the store carries.
+enum class RunView {
+  kBasic,  // the spec without its inline initial arrays (Run.inline_initial_omitted says so)
+  kFull,   // the spec as submitted
+};
+
+// A client's idempotency key for a submit: its request_id, and a digest of what it asked for.
+struct SubmitKey {
+  std::string request_id;
+  std::string request_sha256;
+};
+
+struct InsertOutcome {
+  bool inserted = false;
+  std::string run_id;          // the new run, or the one the same key made before
+  std::string request_sha256;  // what that earlier request asked for
+};
+
 class JobStore {
  public:
-  static constexpr int kSchemaVersion = 1;
+  static constexpr int kSchemaVersion = 2;
 
   // Opens or creates the database and migrates it to kSchemaVersion. Throws StoreError.
   static std::unique_ptr<JobStore> Open(const std::filesystem::path& path);
   ~JobStore();
 
   int schema_version() const;
+  const std::filesystem::path& path() const;
 
-  // Runs. Insert fails (StoreError) on a duplicate id. Update replaces every field but id.
-  void InsertRun(const granq::v1::Run& run);
+  // Inserts the run with its spec (taken apart, not copied: pass an rvalue for a large one), and
+  // `initial` (an artifact of the run, e.g. the state a fromRun spec continues from) in one
+  // transaction. With a key its owner used before, inserts nothing and returns that run
+  // instead. Fails (StoreError) on a duplicate id.
+  InsertOutcome InsertRun(granq::v1::Run run, const SubmitKey* key = nullptr,
+                          const Artifact* initial = nullptr);
+  // The run an earlier submit with this key made, if any.
+  std::optional<InsertOutcome> FindSubmit(const std::string& owner,
+                                          const std::string& request_id) const;
+  // Replaces every field but id and spec (stored once by InsertRun). A run that has ended
+  // (SUCCEEDED, FAILED, CANCELLED) is final: updating it fails with StoreError.
   void UpdateRun(const granq::v1::Run& run);
-  std::optional<granq::v1::Run> GetRun(const std::string& id) const;
-  // Newest first (by submission order); next_page_token empty on the last page.
+  std::optional<granq::v1::Run> GetRun(const std::string& id, RunView view = RunView::kBasic) const;
+  // The state alone (no blob parsed): what telemetry followers poll.
+  std::optional<granq::v1::RunState> GetRunState(const std::string& id) const;
+  // The spec as submitted, inline arrays included.
+  std::optional<granq::v1::RunSpec> GetRunSpec(const std::string& id) const;
+  // Newest first (by submission order), view kBasic; next_page_token empty on the last page.
   std::vector<granq::v1::Run> ListRuns(const ListQuery& query, std::string* next_page_token) const;
-  // Oldest first: the queue, and the runs left RUNNING by a crash.
+  // Oldest first, view kBasic: the queue, and the runs left RUNNING by a crash.
   std::vector<granq::v1::Run> RunsInState(granq::v1::RunState state) const;
 
   // Telemetry: seq must continue exactly where the stored samples end (StoreError otherwise).
   void AppendTelemetry(const std::string& run_id,
                        std::span<const granq::v1::TelemetrySample> samples);
+  // AppendTelemetry and UpdateRun in one transaction, with run.telemetry_samples set to the
+  // number of samples stored: a reader never sees a count the store does not hold.
+  void RecordProgress(const granq::v1::Run& run,
+                      std::span<const granq::v1::TelemetrySample> samples);
   std::vector<granq::v1::TelemetrySample> ReadTelemetry(const std::string& run_id, int64_t from_seq,
                                                         int limit) const;
   int64_t TelemetryCount(const std::string& run_id) const;
@@ -81,6 +133,8 @@ class JobStore {
   void PutArtifact(const Artifact& artifact);
   std::vector<Artifact> ListArtifacts(const std::string& run_id, const std::string& kind) const;
   std::optional<Artifact> LatestArtifact(const std::string& run_id, const std::string& kind) const;
+  // The path of every artifact of every run (relative to the data dir).
+  std::vector<std::string> AllArtifactPaths() const;
 
   // Number of runs in each state that has any.
   std::map<granq::v1::RunState, int64_t> CountRunsByState() const;
@@ -94,6 +148,11 @@ class JobStore {
   explicit JobStore(std::unique_ptr<Impl> impl);
   std::unique_ptr<Impl> impl_;
 };
+
+// Moves the inline initial arrays (positions, velocities, angular velocities) from `from` to
+// `to` without copying them; `to`'s arrays go to `from`.
+void SwapInlineArrays(granq::v1::InitialState* from, granq::v1::InitialState* to);
+bool HasInlineArrays(const granq::v1::InitialState& initial);
 
 // SHA-256 of data as lower-case hex.
 std::string Sha256Hex(std::string_view data);

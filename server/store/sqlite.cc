@@ -10,13 +10,12 @@ namespace granq::server::sqlite {
 namespace {
 
 [[noreturn]] void ThrowError(sqlite3* db, int rc, std::string_view sql) {
-  std::string message = "sqlite: ";
   // sqlite3_errmsg describes the most recent failure on this connection; without a connection
   // (failed open) only the generic text for the code is known.
-  message += db != nullptr ? sqlite3_errmsg(db) : sqlite3_errstr(rc);
-  message += " (code " + std::to_string(rc) + ") in: ";
+  const std::string reason = db != nullptr ? sqlite3_errmsg(db) : sqlite3_errstr(rc);
+  std::string message = "sqlite: " + reason + " (code " + std::to_string(rc) + ") in: ";
   message += sql;
-  throw StoreError(message);
+  throw StoreError(message, rc, reason);
 }
 
 bool OnlyWhitespaceOrSemicolons(std::string_view rest) {
@@ -27,6 +26,28 @@ bool OnlyWhitespaceOrSemicolons(std::string_view rest) {
 }
 
 }  // namespace
+
+}  // namespace granq::server::sqlite
+
+namespace granq::server {
+
+bool StoreError::storage_failure() const {
+  switch (sqlite_code_ & 0xff) {  // the primary code of an extended one
+    case SQLITE_FULL:
+    case SQLITE_IOERR:
+    case SQLITE_READONLY:
+    case SQLITE_CANTOPEN:
+    case SQLITE_BUSY:
+    case SQLITE_LOCKED:
+      return true;
+    default:
+      return false;
+  }
+}
+
+}  // namespace granq::server
+
+namespace granq::server::sqlite {
 
 void Database::Closer::operator()(sqlite3* db) const noexcept {
   // close_v2 defers the close until any statements still alive are finalized.
@@ -139,7 +160,8 @@ void Statement::Bind(int index, Blob blob) {
   // for a string_view made from a std::string; guard anyway.
   static constexpr char kEmpty = 0;
   const char* data = blob.bytes.data() != nullptr ? blob.bytes.data() : &kEmpty;
-  CheckBind(sqlite3_bind_blob64(stmt_, index, data, blob.bytes.size(), SQLITE_TRANSIENT));
+  // SQLITE_STATIC: no copy of what may be tens of MB; the bytes outlive the statement's step.
+  CheckBind(sqlite3_bind_blob64(stmt_, index, data, blob.bytes.size(), SQLITE_STATIC));
 }
 
 void Statement::BindNull(int index) { CheckBind(sqlite3_bind_null(stmt_, index)); }

@@ -77,7 +77,7 @@ class Statement {
   void Bind(int index, int value) { Bind(index, static_cast<int64_t>(value)); }
   void Bind(int index, double value);
   void Bind(int index, std::string_view text);  // TEXT, copied
-  void Bind(int index, Blob blob);              // BLOB, copied
+  void Bind(int index, Blob blob);              // BLOB, not copied: valid until Reset
   void BindNull(int index);
 
   // Advances to the next row: true if a row is available, false when done. Throws StoreError.

@@ -194,21 +194,21 @@ class JobStoreTest : public ::testing::Test {
   fs::path path_;
 };
 
-TEST_F(JobStoreTest, OpenCreatesSchemaVersion1InWalMode) {
+TEST_F(JobStoreTest, OpenCreatesSchemaVersion2InWalMode) {
   auto store = Open();
   EXPECT_EQ(store->schema_version(), JobStore::kSchemaVersion);
-  EXPECT_EQ(JobStore::kSchemaVersion, 1);
+  EXPECT_EQ(JobStore::kSchemaVersion, 2);
   EXPECT_TRUE(fs::exists(path_));
-  EXPECT_EQ(RawQuery(path_, "PRAGMA user_version"), "1");
+  EXPECT_EQ(RawQuery(path_, "PRAGMA user_version"), "2");
   EXPECT_EQ(RawQuery(path_, "PRAGMA journal_mode"), "wal");
   EXPECT_EQ(RawQuery(path_,
                      "SELECT group_concat(name, ',') FROM (SELECT name FROM sqlite_schema WHERE "
                      "type = 'table' ORDER BY name)"),
-            "artifacts,rdf,runs,telemetry");
+            "artifacts,rdf,run_specs,runs,telemetry");
   EXPECT_EQ(RawQuery(path_,
                      "SELECT group_concat(name, ',') FROM (SELECT name FROM sqlite_schema WHERE "
                      "type = 'index' AND sql IS NOT NULL ORDER BY name)"),
-            "runs_by_owner,runs_by_state");
+            "runs_by_owner,runs_by_request,runs_by_state");
 }
 
 TEST_F(JobStoreTest, ReopenKeepsEverything) {
@@ -225,8 +225,8 @@ TEST_F(JobStoreTest, ReopenKeepsEverything) {
   }  // the daemon stops
 
   auto store = Open();
-  EXPECT_EQ(store->schema_version(), 1);
-  const auto run = store->GetRun("run-full");
+  EXPECT_EQ(store->schema_version(), 2);
+  const auto run = store->GetRun("run-full", RunView::kFull);
   ASSERT_TRUE(run.has_value());
   EXPECT_TRUE(MessageDifferencer::Equals(*run, full)) << run->DebugString();
 
@@ -264,17 +264,17 @@ TEST_F(JobStoreTest, NewerSchemaVersionIsRefused) {
   Open().reset();
   {
     sqlite::Database db(path_);
-    db.Exec("PRAGMA user_version = 2");
+    db.Exec("PRAGMA user_version = 3");
   }
   try {
     Open();
-    FAIL() << "a version 2 database was opened";
+    FAIL() << "a version 3 database was opened";
   } catch (const StoreError& e) {
     const std::string message = e.what();
+    EXPECT_TRUE(Contains(message, "version 3")) << message;
     EXPECT_TRUE(Contains(message, "version 2")) << message;
-    EXPECT_TRUE(Contains(message, "version 1")) << message;
   }
-  EXPECT_EQ(RawQuery(path_, "PRAGMA user_version"), "2");  // left untouched
+  EXPECT_EQ(RawQuery(path_, "PRAGMA user_version"), "3");  // left untouched
 }
 
 TEST_F(JobStoreTest, FileThatIsNotADatabaseIsAStoreError) {
@@ -316,7 +316,7 @@ TEST_F(JobStoreTest, GetRunOfUnknownIdIsEmpty) {
   EXPECT_FALSE(store->GetRun("nope").has_value());
 }
 
-TEST_F(JobStoreTest, UpdateRunReplacesEveryFieldButId) {
+TEST_F(JobStoreTest, UpdateRunReplacesEveryFieldButIdAndSpec) {
   auto store = Open();
   store->InsertRun(MakeRun("run-1", "alice", granq::v1::QUEUED));
   store->InsertRun(MakeRun("run-2", "alice", granq::v1::QUEUED));
@@ -329,7 +329,10 @@ TEST_F(JobStoreTest, UpdateRunReplacesEveryFieldButId) {
 
   const auto run = store->GetRun("run-1");
   ASSERT_TRUE(run.has_value());
-  EXPECT_TRUE(MessageDifferencer::Equals(*run, updated));
+  // The spec is the one inserted: an update never rewrites it.
+  v1::Run expected = updated;
+  *expected.mutable_spec() = MakeRun("run-1").spec();
+  EXPECT_TRUE(MessageDifferencer::Equals(*run, expected)) << run->DebugString();
   // The query columns follow the blob.
   EXPECT_EQ(Ids(store->RunsInState(granq::v1::FAILED)), std::vector<std::string>{"run-1"});
   EXPECT_EQ(Ids(store->RunsInState(granq::v1::QUEUED)), std::vector<std::string>{"run-2"});
@@ -598,6 +601,152 @@ TEST_F(JobStoreTest, ArtifactsUpsertListAndLatest) {
   ExpectSameArtifact(snapshots[1], rewritten);
   EXPECT_FALSE(store->LatestArtifact("run", "movie").has_value());
   EXPECT_THROW(store->PutArtifact(MakeArtifact("ghost", "snapshot", 0)), StoreError);
+}
+
+// The v1 schema as it was released, with one run whose spec sits inside its row.
+void CreateVersion1Database(const fs::path& path, const v1::Run& run) {
+  sqlite::Database db(path);
+  db.Exec(R"sql(
+CREATE TABLE runs (id TEXT NOT NULL PRIMARY KEY, submit_order INTEGER NOT NULL UNIQUE,
+  owner TEXT NOT NULL, state INTEGER NOT NULL, run BLOB NOT NULL);
+CREATE INDEX runs_by_owner ON runs (owner, submit_order);
+CREATE INDEX runs_by_state ON runs (state, submit_order);
+CREATE TABLE telemetry (run_id TEXT NOT NULL REFERENCES runs (id), seq INTEGER NOT NULL,
+  sample BLOB NOT NULL, PRIMARY KEY (run_id, seq)) WITHOUT ROWID;
+CREATE TABLE rdf (run_id TEXT NOT NULL PRIMARY KEY REFERENCES runs (id), frame BLOB NOT NULL);
+CREATE TABLE artifacts (run_id TEXT NOT NULL REFERENCES runs (id), kind TEXT NOT NULL,
+  idx INTEGER NOT NULL, step INTEGER NOT NULL, time REAL NOT NULL, particles INTEGER NOT NULL,
+  path TEXT NOT NULL, bytes INTEGER NOT NULL, sha256 TEXT NOT NULL,
+  PRIMARY KEY (run_id, kind, idx));
+PRAGMA user_version = 1;
+)sql");
+  sqlite::Statement insert(db,
+                           "INSERT INTO runs (id, submit_order, owner, state, run) "
+                           "VALUES (?1, 1, ?2, ?3, ?4)");
+  const std::string bytes = run.SerializeAsString();
+  insert.Bind(1, run.id());
+  insert.Bind(2, run.owner());
+  insert.Bind(3, static_cast<int>(run.state()));
+  insert.Bind(4, sqlite::Blob{bytes});
+  insert.Execute();
+}
+
+TEST_F(JobStoreTest, MigrationToVersion2MovesSpecsOutOfTheRunRows) {
+  const v1::Run full = FullRun("old-run");  // with inline positions
+  CreateVersion1Database(path_, full);
+  auto store = Open();
+  EXPECT_EQ(store->schema_version(), 2);
+  const auto whole = store->GetRun("old-run", RunView::kFull);
+  ASSERT_TRUE(whole.has_value());
+  EXPECT_TRUE(MessageDifferencer::Equals(*whole, full)) << whole->DebugString();
+  const auto basic = store->GetRun("old-run");
+  ASSERT_TRUE(basic.has_value());
+  EXPECT_TRUE(basic->inline_initial_omitted());
+  EXPECT_EQ(basic->spec().initial().positions_size(), 0);
+  EXPECT_EQ(basic->spec().name(), "dense charged gas");
+  // The row keeps the mutable fields only.
+  EXPECT_EQ(RawQuery(path_, "SELECT count(*) FROM run_specs"), "1");
+  EXPECT_EQ(RawQuery(path_, "SELECT inline_initial IS NOT NULL FROM run_specs"), "1");
+  v1::Run without_spec = full;
+  without_spec.clear_spec();
+  EXPECT_EQ(RawQuery(path_, "SELECT length(run) FROM runs"),
+            std::to_string(without_spec.ByteSizeLong()));
+}
+
+TEST_F(JobStoreTest, ViewsLeaveInlineArraysOutUnlessFullAndUpdatesNeverRewriteTheSpec) {
+  auto store = Open();
+  v1::Run run = MakeRun("big", "alice", granq::v1::QUEUED);
+  for (int k = 0; k < 30000; ++k) {
+    run.mutable_spec()->mutable_initial()->add_positions(0.5 * k);
+    run.mutable_spec()->mutable_initial()->add_velocities(-0.25 * k);
+  }
+  const v1::Run submitted = run;
+  store->InsertRun(run);
+  store->InsertRun(MakeRun("small"));
+  const auto basic = store->GetRun("big");
+  ASSERT_TRUE(basic.has_value());
+  EXPECT_TRUE(basic->inline_initial_omitted());
+  EXPECT_EQ(basic->spec().initial().positions_size(), 0);
+  EXPECT_EQ(basic->spec().particles(), 100);
+  EXPECT_FALSE(store->GetRun("small")->inline_initial_omitted());
+  const auto full = store->GetRun("big", RunView::kFull);
+  EXPECT_TRUE(MessageDifferencer::Equals(*full, submitted));
+  EXPECT_TRUE(MessageDifferencer::Equals(*store->GetRunSpec("big"), submitted.spec()));
+  ASSERT_EQ(store->ListRuns({}, nullptr).size(), 2u);
+  EXPECT_EQ(store->ListRuns({}, nullptr)[1].spec().initial().positions_size(), 0);
+  EXPECT_EQ(store->RunsInState(granq::v1::QUEUED)[0].spec().initial().velocities_size(), 0);
+  // A progress update (with the basic spec it was read with) leaves the arrays alone, and the
+  // row stays small.
+  v1::Run progress = *basic;
+  progress.set_state(granq::v1::RUNNING);
+  progress.set_step(1000);
+  store->UpdateRun(progress);
+  EXPECT_LT(std::stoi(RawQuery(path_, "SELECT length(run) FROM runs WHERE id = 'big'")), 200);
+  EXPECT_TRUE(MessageDifferencer::Equals(*store->GetRunSpec("big"), submitted.spec()));
+  EXPECT_EQ(store->GetRunState("big"), granq::v1::RUNNING);
+  EXPECT_FALSE(store->GetRunState("missing").has_value());
+}
+
+TEST_F(JobStoreTest, EndedRunsAreFinal) {
+  auto store = Open();
+  store->InsertRun(MakeRun("done", "alice", granq::v1::RUNNING));
+  v1::Run run = *store->GetRun("done");
+  run.set_state(granq::v1::SUCCEEDED);
+  store->UpdateRun(run);
+  for (auto state : {granq::v1::RUNNING, granq::v1::QUEUED, granq::v1::FAILED}) {
+    run.set_state(state);
+    try {
+      store->UpdateRun(run);
+      ADD_FAILURE() << "an ended run became " << granq::v1::RunState_Name(state);
+    } catch (const StoreError& e) {
+      EXPECT_TRUE(Contains(e.what(), "SUCCEEDED")) << e.what();
+      EXPECT_TRUE(Contains(e.what(), "final")) << e.what();
+    }
+  }
+  EXPECT_EQ(store->GetRunState("done"), granq::v1::SUCCEEDED);
+}
+
+TEST_F(JobStoreTest, RecordProgressStoresSamplesAndTheRunTogetherWithTheTrueCount) {
+  auto store = Open();
+  store->InsertRun(MakeRun("run", "alice", granq::v1::RUNNING));
+  v1::Run run = *store->GetRun("run");
+  run.set_step(500);
+  run.set_telemetry_samples(99);  // what the caller believes; the store counts
+  store->RecordProgress(run, Samples(0, 5));
+  EXPECT_EQ(store->GetRun("run")->telemetry_samples(), 5);
+  EXPECT_EQ(store->GetRun("run")->step(), 500);
+  // A bad batch leaves both as they were.
+  run.set_step(900);
+  EXPECT_THROW(store->RecordProgress(run, Samples(7, 2)), StoreError);
+  EXPECT_EQ(store->TelemetryCount("run"), 5);
+  EXPECT_EQ(store->GetRun("run")->step(), 500);
+}
+
+TEST_F(JobStoreTest, ASubmitKeyReturnsTheRunItMadeForItsOwnerOnly) {
+  auto store = Open();
+  const SubmitKey key{"req-1", "digest-a"};
+  const auto first = store->InsertRun(MakeRun("r1", "alice"), &key);
+  EXPECT_TRUE(first.inserted);
+  const auto again = store->InsertRun(MakeRun("r2", "alice"), &key);
+  EXPECT_FALSE(again.inserted);
+  EXPECT_EQ(again.run_id, "r1");
+  EXPECT_EQ(again.request_sha256, "digest-a");
+  EXPECT_FALSE(store->GetRun("r2").has_value());
+  const auto found = store->FindSubmit("alice", "req-1");
+  ASSERT_TRUE(found.has_value());
+  EXPECT_EQ(found->run_id, "r1");
+  // Another user's identical key is another request.
+  EXPECT_FALSE(store->FindSubmit("bob", "req-1").has_value());
+  EXPECT_TRUE(store->InsertRun(MakeRun("r3", "bob"), &key).inserted);
+  // The key survives a restart.
+  store.reset();
+  store = Open();
+  EXPECT_EQ(store->FindSubmit("alice", "req-1")->run_id, "r1");
+  // An initial artifact goes in with the run, in the same transaction.
+  Artifact initial = MakeArtifact("r4", "initial", 0);
+  store->InsertRun(MakeRun("r4"), nullptr, &initial);
+  ASSERT_TRUE(store->LatestArtifact("r4", "initial").has_value());
+  EXPECT_EQ(store->AllArtifactPaths(), std::vector<std::string>{initial.path});
 }
 
 TEST(Sha256HexTest, KnownDigests) {

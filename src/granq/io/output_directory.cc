@@ -25,6 +25,7 @@ void WriteFileAtomically(const fs::path& path, const std::string& contents) {
     if (n <= 0) {
       const std::string reason = std::strerror(errno);
       ::close(fd);
+      ::unlink(tmp.c_str());  // a partial file would hold the space a full disk lacks
       throw IoError("cannot write " + tmp.string() + ": " + reason);
     }
     done += static_cast<size_t>(n);
@@ -32,8 +33,9 @@ void WriteFileAtomically(const fs::path& path, const std::string& contents) {
   const bool synced = ::fsync(fd) == 0;
   const int sync_errno = errno;
   if (::close(fd) != 0 || !synced) {
-    throw IoError("cannot sync " + tmp.string() + ": " +
-                  std::strerror(synced ? errno : sync_errno));
+    const std::string reason = std::strerror(synced ? errno : sync_errno);
+    ::unlink(tmp.c_str());
+    throw IoError("cannot sync " + tmp.string() + ": " + reason);
   }
   fs::rename(tmp, path);
   // Make the rename itself durable.
