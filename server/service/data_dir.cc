@@ -18,10 +18,17 @@ namespace granq::server {
 namespace fs = std::filesystem;
 
 DataDirLock::DataDirLock(const fs::path& data_dir) {
+  std::error_code created;
+  fs::create_directories(data_dir, created);
+  if (created) {
+    throw std::runtime_error("cannot create the data dir " + data_dir.string() + ": " +
+                             created.message() + "; " + DescribeFreeSpace(data_dir));
+  }
   const fs::path file = data_dir / "granqd.lock";
   fd_ = ::open(file.c_str(), O_RDWR | O_CREAT | O_CLOEXEC | O_NOFOLLOW, 0644);
   if (fd_ < 0) {
-    throw std::runtime_error("cannot open " + file.string() + ": " + std::strerror(errno));
+    throw std::runtime_error("cannot open " + file.string() + ": " + std::strerror(errno) + "; " +
+                             DescribeFreeSpace(data_dir));
   }
   if (::flock(fd_, LOCK_EX | LOCK_NB) != 0) {
     const int error = errno;
@@ -50,8 +57,18 @@ DataDirLock::~DataDirLock() {
 }
 
 int64_t FreeBytes(const fs::path& dir) {
+  // A data dir not made yet lives on the file system of its nearest existing ancestor.
+  fs::path existing = dir.empty() ? fs::path(".") : dir;
+  std::error_code error;
+  while (!fs::exists(existing, error)) {
+    if (!existing.has_parent_path() || existing.parent_path() == existing) {
+      existing = existing.is_absolute() ? existing.root_path() : fs::path(".");
+      break;
+    }
+    existing = existing.parent_path();
+  }
   struct statvfs fs_info {};
-  if (::statvfs(dir.c_str(), &fs_info) != 0) return -1;
+  if (::statvfs(existing.c_str(), &fs_info) != 0) return -1;
   return static_cast<int64_t>(fs_info.f_bavail) * static_cast<int64_t>(fs_info.f_frsize);
 }
 
@@ -74,27 +91,28 @@ std::vector<std::string> RemoveUnrecordedFiles(const fs::path& data_dir, const J
   const fs::path runs = data_dir / "runs";
   std::error_code error;
   if (!fs::is_directory(fs::symlink_status(runs, error))) return removed;
-  std::vector<fs::path> unrecorded;
+  // Paths are compared as written (lexically): a link is judged as itself, never by its target.
+  std::vector<fs::path> unrecorded, directories;
   for (auto it = fs::recursive_directory_iterator(runs, error);
        !error && it != fs::recursive_directory_iterator(); it.increment(error)) {
     const auto status = it->symlink_status(error);
     if (error) break;
-    if (fs::is_directory(status)) continue;  // directories stay; their files are judged
-    const fs::path relative = fs::relative(it->path(), data_dir, error).lexically_normal();
-    if (error) break;
-    if (recorded.count(relative) == 0) unrecorded.push_back(it->path());
+    if (fs::is_directory(status)) {
+      directories.push_back(it->path());
+      continue;  // directories stay while they hold something; their files are judged
+    }
+    if (recorded.count(it->path().lexically_relative(data_dir).lexically_normal()) == 0) {
+      unrecorded.push_back(it->path());
+    }
   }
   for (const auto& path : unrecorded) {
     std::error_code ignored;
-    if (fs::remove(path, ignored))
-      removed.push_back(fs::relative(path, data_dir, ignored).string());
+    if (fs::remove(path, ignored)) removed.push_back(path.lexically_relative(data_dir).string());
   }
-  // Run directories left empty (a submit that never committed) go too.
-  for (const auto& entry : fs::directory_iterator(runs, error)) {
+  // Directories left empty (a submit that never committed), deepest first.
+  for (auto it = directories.rbegin(); it != directories.rend(); ++it) {
     std::error_code ignored;
-    if (fs::is_directory(entry.symlink_status(ignored)) && fs::is_empty(entry.path(), ignored)) {
-      fs::remove(entry.path(), ignored);
-    }
+    if (fs::is_empty(*it, ignored)) fs::remove(*it, ignored);
   }
   return removed;
 }

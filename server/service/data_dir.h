@@ -16,7 +16,8 @@ class JobStore;
 // PID, so that a second daemon can name it. Not copyable.
 class DataDirLock {
  public:
-  // Throws std::runtime_error naming the holder's PID when another process holds the lock.
+  // Creates the data dir if need be. Throws std::runtime_error naming the holder's PID when
+  // another process holds the lock.
   explicit DataDirLock(const std::filesystem::path& data_dir);
   ~DataDirLock();
   DataDirLock(const DataDirLock&) = delete;
@@ -26,7 +27,8 @@ class DataDirLock {
   int fd_ = -1;
 };
 
-// Bytes available to granqd on the file system of `dir` (statvfs f_bavail; -1 if unknown).
+// Bytes available to granqd on the file system of `dir` (or of its nearest existing ancestor;
+// statvfs f_bavail; -1 if unknown).
 int64_t FreeBytes(const std::filesystem::path& dir);
 // "the data dir DIR has 3.2 MB free", for messages to clients and the log.
 std::string DescribeFreeSpace(const std::filesystem::path& dir);

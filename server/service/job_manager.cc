@@ -254,7 +254,7 @@ class StoreSink final : public granq::RunSink {
 
 JobManager::JobManager(ManagerOptions options)
     : options_(std::move(options)),
-      lock_((fs::create_directories(options_.data_dir), options_.data_dir)),
+      lock_(options_.data_dir),
       streams_(options_.max_streams_per_user, options_.max_streams) {
   if (options_.min_free_bytes > 0) {
     const int64_t free = FreeBytes(options_.data_dir);
@@ -322,7 +322,7 @@ RetryPolicy JobManager::PolicyFor(const std::string& run_id, Active& active) {
     Log(LogLevel::kWarning, "run %s paused: %s; it resumes once writes succeed", run_id.c_str(),
         reason.c_str());
     std::lock_guard lock(mutex_);
-    paused_[run_id] = reason + "; the run resumes by itself once writes succeed";
+    paused_[run_id] = reason;
   };
   policy.on_resume = [this, run_id] {
     Log(LogLevel::kInfo, "run %s resumed: its writes succeed again", run_id.c_str());
@@ -448,6 +448,15 @@ Result<Run> JobManager::Submit(const granq::v1::RunSpec& submitted, const std::s
                         " MB (--min-free-mb)"};
     }
   }
+  // While writes fail (a run is paused, or could not start), a new run could only wait too.
+  {
+    std::lock_guard lock(mutex_);
+    if (!paused_.empty() || starts_blocked_) {
+      return Status{StatusCode::kResourceExhausted,
+                    "new runs are refused while granqd cannot write its outputs: " +
+                        (paused_.empty() ? blocked_reason_ : paused_.begin()->second)};
+    }
+  }
   // The defaults are applied to the spec without its inline arrays (moved aside, not copied).
   granq::v1::RunSpec spec;
   granq::v1::InitialState arrays;
@@ -541,7 +550,9 @@ Result<Run> JobManager::Submit(const granq::v1::RunSpec& submitted, const std::s
 
 Run JobManager::WithOverlay(Run run) const {
   std::lock_guard lock(mutex_);
-  if (auto it = paused_.find(run.id()); it != paused_.end()) run.set_pause_reason(it->second);
+  if (auto it = paused_.find(run.id()); it != paused_.end()) {
+    run.set_pause_reason(it->second + "; the run resumes by itself once writes succeed");
+  }
   return run;
 }
 
@@ -830,6 +841,7 @@ JobManager::Started JobManager::Execute(Run run, Active& active) {
       Log(LogLevel::kWarning, "runs stay queued until the store writes again: %s", reason->c_str());
     }
     starts_blocked_ = true;
+    blocked_reason_ = *reason;
     return Started::kRequeued;
   }
   const RetryPolicy policy = PolicyFor(run.id(), active);

@@ -157,6 +157,7 @@ class JobManager {
   // A run could not start because the store cannot write: no new start before this.
   std::chrono::steady_clock::time_point starts_blocked_until_{};
   bool starts_blocked_ = false;  // since the last start that could be recorded
+  std::string blocked_reason_;
   // Runs whose cancel came while they could not start: cancelled at their next start.
   std::map<std::string, std::string> cancel_on_start_;  // run id -> by whom
   std::vector<std::thread> workers_;

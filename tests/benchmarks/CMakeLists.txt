@@ -17,3 +17,8 @@ target_link_libraries(kernel_benchmark PRIVATE granq_engine granq_warnings bench
 # A bounded load test of a running granqd on loopback (not in CTest).
 add_executable(service_load service_load.cc)
 target_link_libraries(service_load PRIVATE granq_spec granq_proto gRPC::grpc++ granq_warnings)
+
+# The cost of a large inline initial state to the service, against a generated one, on a
+# running granqd (not in CTest).
+add_executable(inline_spec_load inline_spec_load.cc)
+target_link_libraries(inline_spec_load PRIVATE granq_proto gRPC::grpc++ granq_warnings)

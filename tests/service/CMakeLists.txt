@@ -38,3 +38,15 @@ target_link_libraries(http_test PRIVATE granq_http granq_spec granq_engine granq
 target_compile_definitions(http_test PRIVATE GRANQD_BINARY="$<TARGET_FILE:granqd>")
 add_dependencies(http_test granqd)
 gtest_discover_tests(http_test PROPERTIES TIMEOUT 300)
+
+# granqd on the edges of a shared node (full disks, floods, two daemons, hostile input, large
+# inline states, retried submits, revoked tokens, crash leftovers, restarts under SSE followers),
+# through real daemon processes. The full-disk tests mount a tmpfs (root, as in CI).
+find_package(SQLite3 REQUIRED)
+add_executable(hardening_test hardening_test.cc)
+target_link_libraries(hardening_test PRIVATE granq_http granq_spec granq_engine granq_proto
+                      SQLite::SQLite3 gRPC::grpc++ granq_warnings GTest::gtest_main)
+target_compile_definitions(hardening_test PRIVATE GRANQD_BINARY="$<TARGET_FILE:granqd>"
+                           GRANQ_BINARY="$<TARGET_FILE:granq>")
+add_dependencies(hardening_test granqd granq)
+gtest_discover_tests(hardening_test PROPERTIES TIMEOUT 300)

@@ -6,12 +6,14 @@
 #include <gtest/gtest.h>
 #include <netinet/in.h>
 #include <signal.h>
+#include <sys/prctl.h>
 #include <sys/socket.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
 #include <chrono>
 #include <cstdio>
+#include <cstdlib>
 #include <filesystem>
 #include <string>
 #include <vector>
@@ -23,6 +25,13 @@ namespace granq_test {
 
 namespace fs = std::filesystem;
 using RunProto = granq::v1::Run;
+
+// The granqd under test: GRANQ_TEST_GRANQD overrides the one built with the tests (to run these
+// tests against another build, e.g. an older one, and see which of them it fails).
+inline const char* GranqdBinary() {
+  const char* other = std::getenv("GRANQ_TEST_GRANQD");
+  return other != nullptr && *other != '\0' ? other : GRANQD_BINARY;
+}
 
 inline int FreePort() {
   const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
@@ -39,28 +48,39 @@ inline int FreePort() {
 
 class Daemon {
  public:
+  // The log goes to `log` (default: granqd.log beside the data dir), appended across restarts.
   explicit Daemon(fs::path data_dir, int workers = 2, std::string tokens = "",
-                  std::vector<std::string> extra = {})
-      : data_dir_(std::move(data_dir)), tokens_(std::move(tokens)), extra_(std::move(extra)) {
-    address_ = "127.0.0.1:" + std::to_string(FreePort());
+                  std::vector<std::string> extra = {}, fs::path log = {}, std::string address = "")
+      : data_dir_(std::move(data_dir)),
+        tokens_(std::move(tokens)),
+        extra_(std::move(extra)),
+        log_(log.empty() ? data_dir_.parent_path() / "granqd.log" : std::move(log)) {
+    address_ = address.empty() ? "127.0.0.1:" + std::to_string(FreePort()) : address;
     Start(workers);
   }
   ~Daemon() { Stop(SIGKILL); }
 
   void Start(int workers) {
+    // Or the child's freopen would write the parent's buffered output. Not fflush(nullptr): it
+    // would wait for the lock of every stream, a popen pipe another thread reads among them.
+    std::fflush(stdout);
+    std::fflush(stderr);
     pid_ = ::fork();
     if (pid_ == 0) {
-      const std::string log = (data_dir_.parent_path() / "granqd.log").string();
+      // The daemon dies with the test, and never holds the test's stdout (a pipe, in CI).
+      ::prctl(PR_SET_PDEATHSIG, SIGKILL);
+      const std::string log = log_.string();
       if (!std::freopen(log.c_str(), "a", stderr)) ::_exit(127);
+      if (!std::freopen("/dev/null", "w", stdout)) ::_exit(127);
       const std::string w = std::to_string(workers);
-      std::vector<std::string> args = {GRANQD_BINARY,      "--listen",  address_, "--data-dir",
+      std::vector<std::string> args = {GranqdBinary(),     "--listen",  address_, "--data-dir",
                                        data_dir_.string(), "--workers", w};
       if (!tokens_.empty()) args.insert(args.end(), {"--tokens", tokens_});
       args.insert(args.end(), extra_.begin(), extra_.end());
       std::vector<char*> argv;
       for (auto& a : args) argv.push_back(a.data());
       argv.push_back(nullptr);
-      ::execv(GRANQD_BINARY, argv.data());
+      ::execv(GranqdBinary(), argv.data());
       ::_exit(127);
     }
     channel_ = grpc::CreateChannel(address_, grpc::InsecureChannelCredentials());
@@ -82,6 +102,8 @@ class Daemon {
 
   granq::v1::Simulation::Stub& stub() { return *stub_; }
   void Signal(int signal) { ::kill(pid_, signal); }
+  pid_t pid() const { return pid_; }
+  const fs::path& log() const { return log_; }
   std::shared_ptr<grpc::Channel> channel() { return channel_; }
   const std::string& address() const { return address_; }
 
@@ -89,11 +111,68 @@ class Daemon {
   fs::path data_dir_;
   std::string tokens_;
   std::vector<std::string> extra_;
+  fs::path log_;
   std::string address_;
   pid_t pid_ = -1;
   std::shared_ptr<grpc::Channel> channel_;
   std::unique_ptr<granq::v1::Simulation::Stub> stub_;
 };
+
+// Runs granqd with `args` until it exits (killed after `timeout`); its stderr in *output.
+// Returns the exit status, or -1 if it had to be killed.
+inline int RunGranqdToExit(const std::vector<std::string>& args, std::string* output,
+                           std::chrono::seconds timeout = std::chrono::seconds(20)) {
+  const std::string log =
+      (fs::temp_directory_path() / ("granqd_exit_" + std::to_string(::getpid()) + ".log")).string();
+  std::fflush(stdout);
+  std::fflush(stderr);
+  const pid_t pid = ::fork();
+  if (pid == 0) {
+    ::prctl(PR_SET_PDEATHSIG, SIGKILL);
+    if (!std::freopen(log.c_str(), "w", stderr)) ::_exit(127);
+    if (!std::freopen("/dev/null", "w", stdout)) ::_exit(127);
+    std::vector<std::string> all = {GranqdBinary()};
+    all.insert(all.end(), args.begin(), args.end());
+    std::vector<char*> argv;
+    for (auto& a : all) argv.push_back(a.data());
+    argv.push_back(nullptr);
+    ::execv(GranqdBinary(), argv.data());
+    ::_exit(127);
+  }
+  int status = 0;
+  const auto deadline = std::chrono::steady_clock::now() + timeout;
+  bool exited = false;
+  while (std::chrono::steady_clock::now() < deadline) {
+    if (::waitpid(pid, &status, WNOHANG) == pid) {
+      exited = true;
+      break;
+    }
+    ::usleep(20000);
+  }
+  if (!exited) {
+    ::kill(pid, SIGKILL);
+    ::waitpid(pid, &status, 0);
+  }
+  std::FILE* in = std::fopen(log.c_str(), "r");
+  output->clear();
+  char buffer[512];
+  while (in != nullptr && std::fgets(buffer, sizeof buffer, in) != nullptr) *output += buffer;
+  if (in != nullptr) std::fclose(in);
+  std::remove(log.c_str());
+  if (!exited) return -1;
+  return WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
+}
+
+inline std::string ReadText(const fs::path& path) {
+  std::FILE* in = std::fopen(path.c_str(), "r");
+  std::string text;
+  char buffer[4096];
+  size_t n = 0;
+  while (in != nullptr && (n = std::fread(buffer, 1, sizeof buffer, in)) > 0)
+    text.append(buffer, n);
+  if (in != nullptr) std::fclose(in);
+  return text;
+}
 
 inline granq::v1::RunSpec Spec(const std::string& json) {
   granq::v1::RunSpec spec;

@@ -17,6 +17,7 @@
 #include <vector>
 
 #include "daemon_harness.h"
+#include "engine_rows.h"
 #include "granq/io/output_directory.h"
 #include "granq/run_driver.h"
 #include "granq/simulation.h"
@@ -51,25 +52,6 @@ std::vector<granq::v1::TelemetrySample> Stream(Daemon& d, const std::string& id,
   const auto finish = reader->Finish();
   if (status != nullptr) *status = finish;
   return samples;
-}
-
-std::vector<std::string> Rows(const std::vector<granq::v1::TelemetrySample>& samples) {
-  std::vector<std::string> rows;
-  for (const auto& s : samples) rows.push_back(granq::TelemetryCsvRow(granq::server::FromProto(s)));
-  return rows;
-}
-
-// The telemetry of the same spec run by the engine directly, as CSV rows.
-std::vector<std::string> EngineRows(const granq::v1::RunSpec& spec) {
-  granq::Simulation sim(granq::spec::ToSimulationConfig(spec));
-  struct Sink : granq::RunSink {
-    std::vector<std::string> rows;
-    void OnTelemetry(const granq::TelemetrySample& s) override {
-      rows.push_back(granq::TelemetryCsvRow(s));
-    }
-  } direct;
-  granq::DriveRun(sim, direct);
-  return direct.rows;
 }
 
 TEST_F(Service, SubmitStreamFetchAndCompareWithTheEngine) {
