@@ -168,11 +168,6 @@ class ElasticThreadPool final : public httplib::TaskQueue {
     ReapLocked();
   }
 
-  size_t threads() {
-    std::lock_guard lock(mutex_);
-    return threads_.size();
-  }
-
  private:
   static constexpr size_t kKeptThreads = 8;
 

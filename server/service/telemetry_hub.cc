@@ -12,7 +12,16 @@ std::shared_ptr<TelemetryHub::Channel> TelemetryHub::Get(const std::string& run_
 
 void TelemetryHub::SetListener(std::function<void(const std::string& run_id)> listener) {
   std::lock_guard lock(mutex_);
-  listener_ = std::move(listener);
+  listener_ = std::make_shared<const std::function<void(const std::string&)>>(std::move(listener));
+}
+
+void TelemetryHub::Notify(const std::string& run_id) {
+  std::shared_ptr<const std::function<void(const std::string&)>> listener;
+  {
+    std::lock_guard lock(mutex_);
+    listener = listener_;
+  }
+  if (listener && *listener) (*listener)(run_id);
 }
 
 void TelemetryHub::Open(const std::string& run_id, int64_t next_seq) {
@@ -25,7 +34,7 @@ void TelemetryHub::Open(const std::string& run_id, int64_t next_seq) {
     ++channel->version;
     channel->changed.notify_all();
   }
-  if (listener_) listener_(run_id);
+  Notify(run_id);
 }
 
 void TelemetryHub::Publish(const std::string& run_id, const granq::v1::TelemetrySample& sample) {
@@ -37,7 +46,7 @@ void TelemetryHub::Publish(const std::string& run_id, const granq::v1::Telemetry
     channel->next_seq = sample.seq() + 1;
     channel->changed.notify_all();
   }
-  if (listener_) listener_(run_id);
+  Notify(run_id);
 }
 
 void TelemetryHub::Close(const std::string& run_id) {
@@ -51,7 +60,7 @@ void TelemetryHub::Close(const std::string& run_id) {
     it->second->changed.notify_all();
     channels_.erase(it);
   }
-  if (listener_) listener_(run_id);
+  Notify(run_id);
 }
 
 TelemetryHub::Read TelemetryHub::ReadFrom(const std::string& run_id, int64_t from_seq, size_t limit,

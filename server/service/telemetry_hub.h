@@ -60,10 +60,11 @@ class TelemetryHub {
     std::condition_variable changed;
   };
   std::shared_ptr<Channel> Get(const std::string& run_id);
+  void Notify(const std::string& run_id);  // calls the listener, outside the lock
 
   mutable std::mutex mutex_;
   std::map<std::string, std::shared_ptr<Channel>> channels_;
-  std::function<void(const std::string&)> listener_;
+  std::shared_ptr<const std::function<void(const std::string&)>> listener_;
 };
 
 }  // namespace granq::server

@@ -27,10 +27,11 @@ using sqlite::Transaction;
 //
 // runs.run is the serialized granq.v1.Run without its spec (lossless, and new proto fields need
 // no migration); owner, state and submit_order are copied into columns only so that they can be
-// queried. run_specs holds each run's spec once: `spec` without the inline initial arrays (what
-// every view shows) and `inline_initial` (a granq.v1.InitialState with just those arrays, NULL
-// if the spec has none), so that a progress update rewrites a few hundred bytes, never 10^7
-// particles. request_id and request_sha256 are a submit's idempotency key and what it asked for.
+// queried. run_specs holds each run's spec once, without its inline initial arrays (what every
+// view shows), and how many inline values it has; run_inline_initial holds those arrays (a
+// granq.v1.InitialState), in a table of their own so that no query of the others ever reads
+// them (up to 10^7 particles, 240 MB). A progress update rewrites a few hundred bytes.
+// request_id and request_sha256 are a submit's idempotency key and what it asked for.
 struct Migration {
   const char* sql;
   void (*convert)(Database& db);
@@ -79,7 +80,11 @@ CREATE TABLE artifacts (
 CREATE TABLE run_specs (
   run_id TEXT NOT NULL PRIMARY KEY REFERENCES runs (id),
   spec BLOB NOT NULL,
-  inline_initial BLOB
+  inline_values INTEGER NOT NULL
+);
+CREATE TABLE run_inline_initial (
+  run_id TEXT NOT NULL PRIMARY KEY REFERENCES runs (id),
+  arrays BLOB NOT NULL
 );
 ALTER TABLE runs ADD COLUMN request_id TEXT;
 ALTER TABLE runs ADD COLUMN request_sha256 TEXT;
@@ -104,7 +109,7 @@ constexpr const char* kUpdateRunSql =
     "UPDATE runs SET owner = ?2, state = ?3, run = ?4 WHERE id = ?1 AND state NOT IN (?5, ?6, ?7)";
 // A run as the views read it: its row, its spec without arrays, whether it has arrays.
 constexpr const char* kRunColumns =
-    "SELECT r.run, s.spec, s.inline_initial IS NOT NULL, r.submit_order FROM runs r "
+    "SELECT r.run, s.spec, s.inline_values > 0, r.submit_order FROM runs r "
     "JOIN run_specs s ON s.run_id = r.id ";
 constexpr const char* kFindSubmitSql =
     "SELECT id, request_sha256 FROM runs WHERE owner = ?1 AND request_id = ?2";
@@ -141,17 +146,20 @@ void InsertSpec(Database& db, const std::string& run_id, granq::v1::RunSpec* spe
   const bool has_initial = spec->has_initial();  // mutable_initial() would set it
   if (has_initial) SwapInlineArrays(spec->mutable_initial(), &arrays);
   const std::string basic = Serialize(*spec);
-  const std::string inline_bytes = HasInlineArrays(arrays) ? Serialize(arrays) : "";
+  const int64_t values = arrays.positions_size() + arrays.velocities_size() +
+                         arrays.angular_velocities_size();
+  const std::string inline_bytes = values > 0 ? Serialize(arrays) : "";
   if (has_initial) SwapInlineArrays(spec->mutable_initial(), &arrays);
-  Statement insert(db, "INSERT INTO run_specs (run_id, spec, inline_initial) VALUES (?1, ?2, ?3)");
+  Statement insert(db, "INSERT INTO run_specs (run_id, spec, inline_values) VALUES (?1, ?2, ?3)");
   insert.Bind(1, run_id);
   insert.Bind(2, Blob{basic});
-  if (inline_bytes.empty()) {
-    insert.BindNull(3);
-  } else {
-    insert.Bind(3, Blob{inline_bytes});
-  }
+  insert.Bind(3, values);
   insert.Execute();
+  if (values == 0) return;
+  Statement insert_arrays(db, "INSERT INTO run_inline_initial (run_id, arrays) VALUES (?1, ?2)");
+  insert_arrays.Bind(1, run_id);
+  insert_arrays.Bind(2, Blob{inline_bytes});
+  insert_arrays.Execute();
 }
 
 // v1 -> v2: every run's spec moves from its row to run_specs.
@@ -441,7 +449,7 @@ std::optional<granq::v1::Run> JobStore::GetRun(const std::string& id, RunView vi
   if (!select.Step()) return std::nullopt;
   granq::v1::Run run = ReadRun(select);
   if (view == RunView::kFull && run.inline_initial_omitted()) {
-    Statement arrays(impl_->db, "SELECT inline_initial FROM run_specs WHERE run_id = ?1");
+    Statement arrays(impl_->db, "SELECT arrays FROM run_inline_initial WHERE run_id = ?1");
     arrays.Bind(1, id);
     if (arrays.Step()) {
       auto inline_initial =

@@ -5,7 +5,8 @@
 // spec a few tens of MB) and once generated, each a neutral run of `samples` telemetry samples
 // (one per step), and prints the request's size, the submit's latency, the latency and size of
 // GetRun in the BASIC and FULL views, and the wall time per streamed sample of both runs
-// (medians; the runs go one after the other on one worker, so each has the node to itself).
+// (mean and median; the runs go one after the other on one worker, so each has the node to
+// itself).
 #include <grpcpp/grpcpp.h>
 
 #include <algorithm>
@@ -139,10 +140,18 @@ int main(int argc, char** argv) {
   TimeGetRun(*stub, generated_id, granq::v1::RUN_VIEW_BASIC, "BASIC");
   TimeGetRun(*stub, inline_id, granq::v1::RUN_VIEW_BASIC, "BASIC");
   TimeGetRun(*stub, inline_id, granq::v1::RUN_VIEW_FULL, "FULL");
-  const double g = Median(generated_intervals), i = Median(inline_intervals);
+  // The mean is the stream's whole span per sample, which batching cannot hide; the median
+  // shows how evenly the samples came.
+  const auto mean = [](const std::vector<double>& v) {
+    double sum = 0.0;
+    for (double x : v) sum += x;
+    return v.empty() ? 0.0 : sum / static_cast<double>(v.size());
+  };
+  const double g = mean(generated_intervals), i = mean(inline_intervals);
   std::printf(
-      "wall time per sample (median of %zu and %zu): generated %.3f ms, inline %.3f ms, "
-      "ratio %.3f\n",
-      generated_intervals.size(), inline_intervals.size(), 1e3 * g, 1e3 * i, g > 0 ? i / g : 0.0);
+      "wall time per sample, mean (median): generated %.3f ms (%.3f), inline %.3f ms "
+      "(%.3f); inline / generated %.3f\n",
+      1e3 * g, 1e3 * Median(generated_intervals), 1e3 * i, 1e3 * Median(inline_intervals),
+      g > 0 ? i / g : 0.0);
   return 0;
 }

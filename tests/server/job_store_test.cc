@@ -204,7 +204,7 @@ TEST_F(JobStoreTest, OpenCreatesSchemaVersion2InWalMode) {
   EXPECT_EQ(RawQuery(path_,
                      "SELECT group_concat(name, ',') FROM (SELECT name FROM sqlite_schema WHERE "
                      "type = 'table' ORDER BY name)"),
-            "artifacts,rdf,run_specs,runs,telemetry");
+            "artifacts,rdf,run_inline_initial,run_specs,runs,telemetry");
   EXPECT_EQ(RawQuery(path_,
                      "SELECT group_concat(name, ',') FROM (SELECT name FROM sqlite_schema WHERE "
                      "type = 'index' AND sql IS NOT NULL ORDER BY name)"),
@@ -646,7 +646,8 @@ TEST_F(JobStoreTest, MigrationToVersion2MovesSpecsOutOfTheRunRows) {
   EXPECT_EQ(basic->spec().name(), "dense charged gas");
   // The row keeps the mutable fields only.
   EXPECT_EQ(RawQuery(path_, "SELECT count(*) FROM run_specs"), "1");
-  EXPECT_EQ(RawQuery(path_, "SELECT inline_initial IS NOT NULL FROM run_specs"), "1");
+  EXPECT_EQ(RawQuery(path_, "SELECT inline_values FROM run_specs"), "3");
+  EXPECT_EQ(RawQuery(path_, "SELECT count(*) FROM run_inline_initial"), "1");
   v1::Run without_spec = full;
   without_spec.clear_spec();
   EXPECT_EQ(RawQuery(path_, "SELECT length(run) FROM runs"),
