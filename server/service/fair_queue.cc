@@ -22,10 +22,11 @@ bool FairQueue::PushFront(const std::string& owner, const std::string& run_id) {
 }
 
 std::optional<std::string> FairQueue::Pop(
-    const std::function<bool(const std::string&)>& may_start) {
+    const std::function<bool(const std::string&)>& may_start, std::string* owner_out) {
   for (auto turn = turns_.begin(); turn != turns_.end(); ++turn) {
     if (!may_start(*turn)) continue;
     const std::string owner = *turn;
+    if (owner_out != nullptr) *owner_out = owner;
     turns_.erase(turn);
     auto& runs = by_owner_[owner];
     std::string run_id = runs.front();

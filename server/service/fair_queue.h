@@ -23,8 +23,9 @@ class FairQueue {
   // owner first in turn. False if the run is queued already.
   bool PushFront(const std::string& owner, const std::string& run_id);
   // The next run of the first user in turn for whom `may_start(owner)` holds; that user goes
-  // to the back of the turn order. nullopt if no one may start.
-  std::optional<std::string> Pop(const std::function<bool(const std::string&)>& may_start);
+  // to the back of the turn order, and into *owner if given. nullopt if no one may start.
+  std::optional<std::string> Pop(const std::function<bool(const std::string&)>& may_start,
+                                 std::string* owner = nullptr);
   // Takes a queued run out (cancelled); false if it was not queued.
   bool Remove(const std::string& owner, const std::string& run_id);
   size_t Count(const std::string& owner) const;

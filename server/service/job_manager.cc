@@ -749,18 +749,22 @@ void JobManager::WorkerLoop() {
                running_per_user_[owner] < options_.max_running_per_user;
       };
       std::optional<std::string> next;
+      std::string owner;
       while (!stopping_) {
         const auto now = std::chrono::steady_clock::now();
         if (now < starts_blocked_until_) {
           queue_changed_.wait_until(lock, starts_blocked_until_);
           continue;
         }
-        if ((next = queue_.Pop(may_start))) break;
+        if ((next = queue_.Pop(may_start, &owner))) break;
         queue_changed_.wait(lock);
       }
       if (stopping_) return;
       run_id = *next;
       active = std::make_shared<Active>();
+      // Counted at once, under the lock that popped it: the running limit holds exactly.
+      active->owner = owner;
+      ++running_per_user_[owner];
       // A cancel that came while the run could not start, which it does now only to end.
       if (auto it = cancel_on_start_.find(run_id); it != cancel_on_start_.end()) {
         active->cancelled_by = it->second;
@@ -772,14 +776,7 @@ void JobManager::WorkerLoop() {
     Started started = Started::kRan;
     try {
       auto run = store_->GetRun(run_id);
-      if (run && run->state() == granq::v1::QUEUED) {
-        {
-          std::lock_guard lock(mutex_);
-          active->owner = run->owner();
-          ++running_per_user_[active->owner];
-        }
-        started = Execute(std::move(*run), *active);
-      }
+      if (run && run->state() == granq::v1::QUEUED) started = Execute(std::move(*run), *active);
     } catch (const std::exception& e) {
       // Not a storage failure (Execute handles those) and not the run's own failure: a bug.
       Log(LogLevel::kError, "run %s: %s", run_id.c_str(), e.what());
@@ -787,9 +784,7 @@ void JobManager::WorkerLoop() {
     }
     {
       std::lock_guard lock(mutex_);
-      if (!active->owner.empty() && --running_per_user_[active->owner] <= 0) {
-        running_per_user_.erase(active->owner);
-      }
+      if (--running_per_user_[active->owner] <= 0) running_per_user_.erase(active->owner);
       active_.erase(run_id);
       paused_.erase(run_id);
       if (started == Started::kRequeued) {

@@ -11,7 +11,10 @@ namespace {
 
 TEST(FairQueue, UsersTakeTurnsAndKeepTheirOwnOrder) {
   FairQueue q;
-  for (int k = 0; k < 500; ++k) q.Push("flood", "f" + std::to_string(k));
+  for (int k = 0; k < 500; ++k) {
+    std::string id = "f";  // not "f" + to_string(k): GCC 12 warns falsely (-Wrestrict) on that
+    q.Push("flood", id += std::to_string(k));
+  }
   q.Push("single", "s0");
   q.Push("other", "o0");
   q.Push("other", "o1");
