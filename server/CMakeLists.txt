@@ -16,7 +16,7 @@ target_link_libraries(granq_spec
 add_executable(granq-sim sim/granq_sim_main.cc)
 target_link_libraries(granq-sim PRIVATE granq_spec granq_engine granq_warnings)
 
-# granq_store: the durable job store (SQLite, STYLE.md 2.10) and its RAII wrapper.
+# granq_store: the durable job store (SQLite; docs/service.md) and its RAII wrapper.
 find_package(SQLite3 REQUIRED)
 find_package(OpenSSL REQUIRED)
 add_library(granq_store STATIC
@@ -49,7 +49,7 @@ target_link_libraries(granq_server_lib
   PRIVATE granq_warnings)
 
 # granq_http: metrics, JSON and Server-Sent Events over HTTP (cpp-httplib, a compiled Debian
-# library found through pkg-config; TOOLCHAIN.md).
+# library found through pkg-config: Debian ships no CMake config for it).
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(HTTPLIB REQUIRED IMPORTED_TARGET cpp-httplib)
 # The dashboard (GET / and /assets/...): the page's own files plus uPlot's dist files, which

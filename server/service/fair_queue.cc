@@ -21,8 +21,8 @@ bool FairQueue::PushFront(const std::string& owner, const std::string& run_id) {
   return true;
 }
 
-std::optional<std::string> FairQueue::Pop(
-    const std::function<bool(const std::string&)>& may_start, std::string* owner_out) {
+std::optional<std::string> FairQueue::Pop(const std::function<bool(const std::string&)>& may_start,
+                                          std::string* owner_out) {
   for (auto turn = turns_.begin(); turn != turns_.end(); ++turn) {
     if (!may_start(*turn)) continue;
     const std::string owner = *turn;

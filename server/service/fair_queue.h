@@ -1,5 +1,5 @@
-// The queue of runs waiting for a worker, fair across users (issue 5): users with queued work
-// take turns (round-robin), each user's own runs go in submission order, and a user already at
+// The queue of runs waiting for a worker, fair across users (docs/service.md): users with queued
+// work take turns (round-robin), each user's own runs go in submission order, and a user already at
 // the running limit is passed over. So one user's 500 queued runs and another's single run both
 // progress. A run is queued at most once. Not thread-safe: JobManager holds its lock around
 // every call.

@@ -1,4 +1,4 @@
-// Counters and histograms of granqd for Prometheus (issue 7), rendered in the text exposition
+// Counters and histograms of granqd for Prometheus, rendered in the text exposition
 // format 0.0.4: RPCs by method and code with latencies, SQLite commit latency. The node's state
 // (runs by state, queues, running runs' rates, telemetry subscribers) is not kept here but passed
 // in by the caller at each scrape, read from the JobManager. Thread-safe.

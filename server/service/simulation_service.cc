@@ -140,6 +140,14 @@ std::string FindUnknownField(const google::protobuf::Message& message, const std
   return "";
 }
 
+// A JobManager result into the reply, or its error.
+template <typename T>
+Status Fill(Result<T> result, T* reply) {
+  if (!result.ok()) return result.status;
+  *reply = std::move(result.value);
+  return Status::Ok();
+}
+
 // The caller's "authorization" metadata value.
 std::string AuthorizationOf(const grpc::CallbackServerContext* context) {
   const auto& metadata = context->client_metadata();
@@ -287,12 +295,10 @@ grpc::ServerUnaryReactor* SimulationService::SubmitRun(grpc::CallbackServerConte
       context, request, reply, "SubmitRun",
       [this](const Caller& caller, granq::v1::SubmitRunRequest& r, granq::v1::Run* out) {
         if (!r.has_spec()) return Status{StatusCode::kInvalidArgument, "spec: missing"};
-        auto result = manager_.Submit(
-            r.spec(), caller.user, r.request_id(),
-            [&caller](const std::string& owner) { return MayAccess(caller, owner); });
-        if (!result.ok()) return result.status;
-        *out = std::move(result.value);
-        return Status::Ok();
+        return Fill(manager_.Submit(
+                        r.spec(), caller.user, r.request_id(),
+                        [&caller](const std::string& owner) { return MayAccess(caller, owner); }),
+                    out);
       });
 }
 
@@ -308,11 +314,10 @@ grpc::ServerUnaryReactor* SimulationService::GetRun(grpc::CallbackServerContext*
                             ": must be RUN_VIEW_BASIC or RUN_VIEW_FULL (or unset)"};
         }
         if (Status s = Authorize(caller, r.run_id()); !s.ok()) return s;
-        auto result = manager_.Get(
-            r.run_id(), r.view() == granq::v1::RUN_VIEW_FULL ? RunView::kFull : RunView::kBasic);
-        if (!result.ok()) return result.status;
-        *out = std::move(result.value);
-        return Status::Ok();
+        return Fill(
+            manager_.Get(r.run_id(),
+                         r.view() == granq::v1::RUN_VIEW_FULL ? RunView::kFull : RunView::kBasic),
+            out);
       });
 }
 
@@ -330,10 +335,7 @@ grpc::ServerUnaryReactor* SimulationService::ListRuns(grpc::CallbackServerContex
         } else if (!r.owner().empty() && r.owner() != caller.user) {
           return Status{StatusCode::kPermissionDenied, "owner: only admins list other users' runs"};
         }
-        auto result = manager_.List(r, owner);
-        if (!result.ok()) return result.status;
-        *out = std::move(result.value);
-        return Status::Ok();
+        return Fill(manager_.List(r, owner), out);
       });
 }
 
@@ -344,10 +346,7 @@ grpc::ServerUnaryReactor* SimulationService::CancelRun(grpc::CallbackServerConte
       context, request, reply, "CancelRun",
       [this](const Caller& caller, granq::v1::CancelRunRequest& r, granq::v1::Run* out) {
         if (Status s = Authorize(caller, r.run_id()); !s.ok()) return s;
-        auto result = manager_.Cancel(r.run_id(), caller.user);
-        if (!result.ok()) return result.status;
-        *out = std::move(result.value);
-        return Status::Ok();
+        return Fill(manager_.Cancel(r.run_id(), caller.user), out);
       });
 }
 
@@ -359,10 +358,7 @@ grpc::ServerUnaryReactor* SimulationService::GetRdf(grpc::CallbackServerContext*
       [this](const Caller& caller, granq::v1::GetRdfRequest& r,
              granq::v1::RadialDistribution* out) {
         if (Status s = Authorize(caller, r.run_id()); !s.ok()) return s;
-        auto result = manager_.GetRdf(r.run_id());
-        if (!result.ok()) return result.status;
-        *out = std::move(result.value);
-        return Status::Ok();
+        return Fill(manager_.GetRdf(r.run_id()), out);
       });
 }
 
@@ -374,10 +370,7 @@ grpc::ServerUnaryReactor* SimulationService::ListSnapshots(grpc::CallbackServerC
       [this](const Caller& caller, granq::v1::ListSnapshotsRequest& r,
              granq::v1::ListSnapshotsResponse* out) {
         if (Status s = Authorize(caller, r.run_id()); !s.ok()) return s;
-        auto result = manager_.ListSnapshots(r.run_id());
-        if (!result.ok()) return result.status;
-        *out = std::move(result.value);
-        return Status::Ok();
+        return Fill(manager_.ListSnapshots(r.run_id()), out);
       });
 }
 

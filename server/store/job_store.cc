@@ -146,8 +146,8 @@ void InsertSpec(Database& db, const std::string& run_id, granq::v1::RunSpec* spe
   const bool has_initial = spec->has_initial();  // mutable_initial() would set it
   if (has_initial) SwapInlineArrays(spec->mutable_initial(), &arrays);
   const std::string basic = Serialize(*spec);
-  const int64_t values = arrays.positions_size() + arrays.velocities_size() +
-                         arrays.angular_velocities_size();
+  const int64_t values =
+      arrays.positions_size() + arrays.velocities_size() + arrays.angular_velocities_size();
   const std::string inline_bytes = values > 0 ? Serialize(arrays) : "";
   if (has_initial) SwapInlineArrays(spec->mutable_initial(), &arrays);
   Statement insert(db, "INSERT INTO run_specs (run_id, spec, inline_values) VALUES (?1, ?2, ?3)");

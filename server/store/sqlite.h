@@ -1,4 +1,4 @@
-// A small RAII wrapper over the SQLite C API in the SQLiteCpp style (STYLE.md 2.10): Database
+// A small RAII wrapper over the SQLite C API in the SQLiteCpp style: Database
 // owns one connection, Statement one prepared statement, Transaction one BEGIN IMMEDIATE ...
 // COMMIT. Every SQLite failure becomes a granq::server::StoreError whose message carries
 // sqlite3_errmsg and the SQL that failed.

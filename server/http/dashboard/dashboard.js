@@ -268,7 +268,8 @@
     let progress = run.progress || 0;
     const stopTime = run.spec.stop && run.spec.stop.time;
     if (n && stopTime) progress = Math.max(progress, Math.min(1, latest.time / stopTime));
-    fact(facts, 'state', run.state + (run.state === 'RUNNING' ? ' ' + Math.round(100 * progress) + ' %' : ''));
+    fact(facts, 'state', run.state + (run.state === 'RUNNING' ? ' ' + Math.round(100 * progress) + ' %' : '') +
+      (run.pauseReason ? ', paused' : ''));
     fact(facts, 'N', String(gas.N));
     fact(facts, 'ν', fmt(gas.nu, 3));
     fact(facts, 'L', fmt(gas.L, 4) + ' d');
@@ -286,6 +287,8 @@
     fact(facts, 'samples', String(n));
     const warnings = $('run-warnings');
     warnings.replaceChildren();
+    // A run whose outputs cannot be written (full disk) waits and goes on by itself.
+    if (run.pauseReason) warnings.append(element('li', '', 'paused: ' + run.pauseReason));
     for (const w of run.warnings || []) warnings.append(element('li', '', w));
     if (run.error) warnings.append(element('li', '', 'error: ' + run.error));
   }
