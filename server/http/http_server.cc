@@ -12,10 +12,12 @@
 #include <map>
 #include <mutex>
 #include <optional>
+#include <system_error>
 #include <thread>
 #include <vector>
 
 #include "http/dashboard_assets.h"
+#include "service/log.h"
 
 namespace granq::server {
 namespace {
@@ -147,10 +149,15 @@ class ElasticThreadPool final : public httplib::TaskQueue {
     std::lock_guard lock(mutex_);
     ReapLocked();
     jobs_.push_back(std::move(job));
-    if (idle_ == 0 && threads_.size() < max_threads_) {
-      std::thread thread([this] { Work(); });
-      const auto id = thread.get_id();
-      threads_.emplace(id, std::move(thread));
+    // An idle thread counts as idle until it runs again: every waiting job needs one of its own.
+    if (jobs_.size() > idle_ && threads_.size() < max_threads_) {
+      try {
+        std::thread thread([this] { Work(); });
+        const auto id = thread.get_id();
+        threads_.emplace(id, std::move(thread));
+      } catch (const std::system_error&) {
+        // No thread to be had: the job waits for one that is already there.
+      }
     }
     changed_.notify_one();
   }
@@ -182,7 +189,11 @@ class ElasticThreadPool final : public httplib::TaskQueue {
         auto job = std::move(jobs_.front());
         jobs_.pop_front();
         lock.unlock();
-        job();
+        try {
+          job();
+        } catch (const std::exception& e) {
+          Log(LogLevel::kError, "HTTP connection: %s", e.what());
+        }
         lock.lock();
         continue;
       }
@@ -376,83 +387,87 @@ void HttpServer::Routes() {
                  SendJson(res, rdf.value);
                });
 
-  server_->Get(
-      R"(/api/runs/([A-Za-z0-9_-]{1,64})/telemetry)",
-      [this, caller_of, run_for](const httplib::Request& req, httplib::Response& res) {
-        auto caller = caller_of(req, res);
-        if (!caller) return;
-        const std::string run_id = req.matches[1];
-        if (!run_for(*caller, run_id, res)) return;
-        Status error = Status::Ok();
-        int64_t from = 0;
-        if (req.has_header("Last-Event-ID")) {
-          auto last = ParseCount(req.get_header_value("Last-Event-ID"), "Last-Event-ID",
-                                 TelemetryHub::kMaxSeq - 1, &error);
-          if (!last) return SendError(res, error);
-          from = *last + 1;
-        } else if (req.has_param("from")) {
-          auto first =
-              ParseCount(req.get_param_value("from"), "from", TelemetryHub::kMaxSeq, &error);
-          if (!first) return SendError(res, error);
-          from = *first;
-        }
-        auto slot = manager_.streams().Acquire(caller->user);
-        if (!slot.ok()) return SendError(res, slot.status);
-        auto held = std::make_shared<StreamSlots::Slot>(std::move(slot.value));
-        res.set_header("Cache-Control", "no-cache");
-        res.set_header("X-Accel-Buffering", "no");
-        res.set_chunked_content_provider(
-            "text/event-stream",
-            [this, run_id, next = from, held, caller = *caller,
-             authorization = req.get_header_value("Authorization"),
-             generation = authenticator_.generation()](size_t, httplib::DataSink& sink) mutable {
-              auto last_write = std::chrono::steady_clock::now();
-              auto write = [&](const std::string& text) {
-                last_write = std::chrono::steady_clock::now();
-                return sink.is_writable() && sink.write(text.data(), text.size());
-              };
-              if (!write("retry: 2000\n\n")) return false;
-              while (!stopping_) {
-                // A reloaded tokens file: the feed's token must still name the same caller.
-                if (authenticator_.generation() != generation) {
-                  generation = authenticator_.generation();
-                  auto again = authenticator_.Authenticate(authorization);
-                  if (!again.ok() || !(again.value == caller)) {
-                    write(
-                        "event: error\ndata: {\"code\": \"UNAUTHENTICATED\", \"error\": "
-                        "\"the token of this feed was revoked\"}\n\n");
-                    sink.done();
-                    return true;
-                  }
-                }
-                TelemetryEnd end;
-                auto batch =
-                    manager_.ReadTelemetry(run_id, next, 256, std::chrono::milliseconds(250), &end);
-                if (!batch.ok()) return false;
-                for (const auto& sample : batch.value) {
-                  if (sample.seq() != next) continue;  // never a duplicate, never out of order
-                  if (!write("id: " + std::to_string(sample.seq()) +
-                             "\nevent: sample\ndata: " + ToJson(sample) + "\n\n")) {
-                    return false;
-                  }
-                  ++next;
-                }
-                if (end.ended) {
-                  // The run's final state, read with the same look that saw it end.
-                  write("event: end\ndata: {\"state\": \"" + granq::v1::RunState_Name(end.state) +
-                        "\", \"samples\": " + std::to_string(next) + "}\n\n");
+  server_->Get(R"(/api/runs/([A-Za-z0-9_-]{1,64})/telemetry)", [this, caller_of, run_for](
+                                                                   const httplib::Request& req,
+                                                                   httplib::Response& res) {
+    auto caller = caller_of(req, res);
+    if (!caller) return;
+    const std::string run_id = req.matches[1];
+    if (!run_for(*caller, run_id, res)) return;
+    Status error = Status::Ok();
+    int64_t from = 0;
+    if (req.has_header("Last-Event-ID")) {
+      auto last = ParseCount(req.get_header_value("Last-Event-ID"), "Last-Event-ID",
+                             TelemetryHub::kMaxSeq - 1, &error);
+      if (!last) return SendError(res, error);
+      from = *last + 1;
+    } else if (req.has_param("from")) {
+      auto first = ParseCount(req.get_param_value("from"), "from", TelemetryHub::kMaxSeq, &error);
+      if (!first) return SendError(res, error);
+      from = *first;
+    }
+    auto slot = manager_.streams().Acquire(caller->user);
+    if (!slot.ok()) return SendError(res, slot.status);
+    auto held = std::make_shared<StreamSlots::Slot>(std::move(slot.value));
+    res.set_header("Cache-Control", "no-cache");
+    res.set_header("X-Accel-Buffering", "no");
+    res.set_chunked_content_provider(
+        "text/event-stream",
+        [this, run_id, next = from, held, caller = *caller,
+         authorization = req.get_header_value("Authorization"),
+         generation = authenticator_.generation()](size_t, httplib::DataSink& sink) mutable {
+          auto last_write = std::chrono::steady_clock::now();
+          auto write = [&](const std::string& text) {
+            last_write = std::chrono::steady_clock::now();
+            return sink.is_writable() && sink.write(text.data(), text.size());
+          };
+          if (!write("retry: 2000\n\n")) return false;
+          try {
+            while (!stopping_) {
+              // A reloaded tokens file: the feed's token must still name the same caller.
+              if (authenticator_.generation() != generation) {
+                generation = authenticator_.generation();
+                auto again = authenticator_.Authenticate(authorization);
+                if (!again.ok() || !(again.value == caller)) {
+                  write(
+                      "event: error\ndata: {\"code\": \"UNAUTHENTICATED\", \"error\": "
+                      "\"the token of this feed was revoked\"}\n\n");
                   sink.done();
                   return true;
                 }
-                // A comment line now and then keeps proxies and idle timeouts from closing us.
-                if (std::chrono::steady_clock::now() - last_write > std::chrono::seconds(5) &&
-                    !write(": keep-alive\n\n")) {
+              }
+              TelemetryEnd end;
+              auto batch =
+                  manager_.ReadTelemetry(run_id, next, 256, std::chrono::milliseconds(250), &end);
+              if (!batch.ok()) return false;
+              for (const auto& sample : batch.value) {
+                if (sample.seq() != next) continue;  // never a duplicate, never out of order
+                if (!write("id: " + std::to_string(sample.seq()) +
+                           "\nevent: sample\ndata: " + ToJson(sample) + "\n\n")) {
                   return false;
                 }
+                ++next;
               }
-              return false;
-            });
-      });
+              if (end.ended) {
+                // The run's final state, read with the same look that saw it end.
+                write("event: end\ndata: {\"state\": \"" + granq::v1::RunState_Name(end.state) +
+                      "\", \"samples\": " + std::to_string(next) + "}\n\n");
+                sink.done();
+                return true;
+              }
+              // A comment line now and then keeps proxies and idle timeouts from closing us.
+              if (std::chrono::steady_clock::now() - last_write > std::chrono::seconds(5) &&
+                  !write(": keep-alive\n\n")) {
+                return false;
+              }
+            }
+          } catch (const std::exception& e) {
+            // The store failed under the feed: the client reconnects (Last-Event-ID).
+            Log(LogLevel::kError, "event stream of run %s: %s", run_id.c_str(), e.what());
+          }
+          return false;
+        });
+  });
 }
 
 }  // namespace granq::server

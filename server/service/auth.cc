@@ -131,9 +131,10 @@ Result<Caller> Authenticator::Authenticate(const std::string& authorization) con
 
 std::string Authenticator::AddToken(const std::filesystem::path& tokens_file,
                                     const std::string& user, bool admin) {
-  if (!ValidUser(user)) {
+  if (!ValidUser(user) || user == "no-tokens") {
     throw std::runtime_error("user '" + user +
-                             "': 1-64 characters of letters, digits, '_', '-', '.'");
+                             "': 1-64 characters of letters, digits, '_', '-', '.' (and not "
+                             "no-tokens, the file's word for none)");
   }
   std::random_device device;
   std::string token = "gq_";
@@ -152,8 +153,7 @@ std::string Authenticator::AddToken(const std::filesystem::path& tokens_file,
         (S_ISLNK(link.st_mode) ? " is a symbolic link" : " is not a regular file") +
         "; refusing to write through it");
   }
-  const int fd =
-      ::open(tokens_file.c_str(), O_WRONLY | O_CREAT | O_APPEND | O_CLOEXEC | O_NOFOLLOW, 0600);
+  const int fd = ::open(tokens_file.c_str(), O_RDWR | O_CREAT | O_CLOEXEC | O_NOFOLLOW, 0600);
   if (fd < 0) {
     throw std::runtime_error("cannot write tokens file " + tokens_file.string() + ": " +
                              std::strerror(errno));
@@ -164,9 +164,35 @@ std::string Authenticator::AddToken(const std::filesystem::path& tokens_file,
     throw std::runtime_error("tokens file " + tokens_file.string() +
                              ": not a regular file, or its mode cannot be set to 0600");
   }
+  // The file as it is: a "no-tokens" line goes (the file lists a token now), and the new line
+  // starts on a line of its own.
+  std::string content;
+  char buffer[4096];
+  for (ssize_t n; (n = ::read(fd, buffer, sizeof buffer)) > 0;) content.append(buffer, n);
+  std::string kept;
+  bool dropped = false;
+  std::istringstream lines(content);
+  for (std::string text; std::getline(lines, text);) {
+    std::istringstream fields(text.substr(0, text.find('#')));
+    std::string first, more;
+    if (fields >> first && first == "no-tokens" && !(fields >> more)) {
+      dropped = true;
+      continue;
+    }
+    kept += text + "\n";
+  }
   const std::string line = user + " " + (admin ? "admin" : "user") + " " + Sha256Hex(token) + "\n";
-  const bool ok = ::write(fd, line.data(), line.size()) == static_cast<ssize_t>(line.size()) &&
-                  ::fsync(fd) == 0;
+  bool ok = true;
+  if (dropped) {
+    kept += line;
+    ok = ::ftruncate(fd, 0) == 0 &&
+         ::pwrite(fd, kept.data(), kept.size(), 0) == static_cast<ssize_t>(kept.size());
+  } else {
+    const std::string append = (!content.empty() && content.back() != '\n' ? "\n" : "") + line;
+    ok = ::pwrite(fd, append.data(), append.size(), static_cast<off_t>(content.size())) ==
+         static_cast<ssize_t>(append.size());
+  }
+  ok = ok && ::fsync(fd) == 0;
   ::close(fd);
   if (!ok) throw std::runtime_error("cannot write tokens file " + tokens_file.string());
   return token;

@@ -297,7 +297,9 @@ std::optional<std::string> JobManager::StorageFailure(const std::exception& e) c
     if (!store->storage_failure()) return std::nullopt;
     what = "cannot write the job database " + (options_.data_dir / "granq.sqlite3").string() +
            ": " + store->reason();
-  } else if (dynamic_cast<const granq::IoError*>(&e) != nullptr) {
+  } else if (const auto* io = dynamic_cast<const granq::IoError*>(&e)) {
+    const int code = io->error_number();  // 0: the file's content is wrong, not the storage
+    if (code != ENOSPC && code != EDQUOT && code != EIO && code != EROFS) return std::nullopt;
     what = e.what();  // "cannot write PATH: No space left on device"
   } else if (const auto* file = dynamic_cast<const fs::filesystem_error*>(&e)) {
     const int code = file->code().value();
@@ -402,7 +404,14 @@ Result<Run> JobManager::Submit(const granq::v1::RunSpec& submitted, const std::s
   std::optional<SubmitKey> key;
   if (!request_id.empty()) {
     key = SubmitKey{request_id, Sha256Hex(submitted.SerializeAsString())};
-    auto earlier = store_->FindSubmit(owner, request_id);
+    std::optional<InsertOutcome> earlier;
+    try {
+      earlier = store_->FindSubmit(owner, request_id);
+    } catch (const std::exception& e) {
+      const auto reason = StorageFailure(e);
+      return Status{reason ? StatusCode::kResourceExhausted : StatusCode::kInternal,
+                    "cannot look up request_id '" + request_id + "': " + (reason ? *reason : RunError(e))};
+    }
     if (earlier) {
       if (earlier->request_sha256 != key->request_sha256) {
         return Status{StatusCode::kInvalidArgument,
@@ -476,12 +485,16 @@ Result<Run> JobManager::Submit(const granq::v1::RunSpec& submitted, const std::s
     }
     if (Status s = ResolveFromRun(*this, &spec, &initial_xyz); !s.ok()) return s;
   }
-  if (HasInlineArrays(arrays)) SwapInlineArrays(&arrays, spec.mutable_initial());
   Run run;
   run.set_id(NewRunId());
   run.set_owner(owner);
   run.set_state(granq::v1::QUEUED);
   *run.mutable_submit_time() = Now();
+  // The reply, as committed (view BASIC), made before the insert takes the spec apart.
+  Run reply = run;
+  *reply.mutable_spec() = spec;
+  reply.set_inline_initial_omitted(HasInlineArrays(arrays));
+  if (HasInlineArrays(arrays)) SwapInlineArrays(&arrays, spec.mutable_initial());
   const std::string name = spec.name();
   const int64_t particles = spec.particles();
   const auto method = spec.coulomb().method();
@@ -536,7 +549,6 @@ Result<Run> JobManager::Submit(const granq::v1::RunSpec& submitted, const std::s
     }
     return Get(outcome.run_id);
   }
-  auto reply = Get(run_id);  // as committed: QUEUED, before a worker can take it
   {
     std::lock_guard lock(mutex_);
     queue_.Push(owner, run_id);
@@ -624,6 +636,7 @@ Result<Run> JobManager::Cancel(const std::string& run_id, const std::string& by)
     throw;
   }
   queue_.Remove(run->owner(), run_id);
+  starts_blocked_ = false;  // that write succeeded
   lock.unlock();
   hub_.Close(run_id);
   Log(LogLevel::kInfo, "run %s finished CANCELLED (cancelled by %s while queued)", run_id.c_str(),
@@ -778,8 +791,13 @@ void JobManager::WorkerLoop() {
       auto run = store_->GetRun(run_id);
       if (run && run->state() == granq::v1::QUEUED) started = Execute(std::move(*run), *active);
     } catch (const std::exception& e) {
-      // Not a storage failure (Execute handles those) and not the run's own failure: a bug.
-      Log(LogLevel::kError, "run %s: %s", run_id.c_str(), e.what());
+      if (auto reason = StorageFailure(e)) {
+        Log(LogLevel::kWarning, "run %s stays queued: %s", run_id.c_str(), reason->c_str());
+        started = Started::kRequeued;
+      } else {
+        // Not a storage failure and not the run's own failure (Execute records those): a bug.
+        Log(LogLevel::kError, "run %s: %s", run_id.c_str(), e.what());
+      }
       hub_.Close(run_id);
     }
     {
@@ -792,8 +810,6 @@ void JobManager::WorkerLoop() {
         queue_.PushFront(active->owner, run_id);
         starts_blocked_until_ = std::chrono::steady_clock::now() + std::chrono::seconds(1);
         if (active->control.cancel) cancel_on_start_[run_id] = active->cancelled_by;
-      } else {
-        starts_blocked_ = false;
       }
     }
     // A user below the running limit again may let a waiting run start.
@@ -839,6 +855,10 @@ JobManager::Started JobManager::Execute(Run run, Active& active) {
     blocked_reason_ = *reason;
     return Started::kRequeued;
   }
+  {
+    std::lock_guard lock(mutex_);
+    starts_blocked_ = false;  // the store writes again
+  }
   const RetryPolicy policy = PolicyFor(run.id(), active);
   struct CloseHub {  // however Execute ends, followers learn that this worker is done
     TelemetryHub& hub;
@@ -856,6 +876,7 @@ JobManager::Started JobManager::Execute(Run run, Active& active) {
       try {
         bytes = granq::ReadFile(options_.data_dir / checkpoint->path);
       } catch (const granq::IoError& e) {
+        if (StorageFailure(e)) throw;  // an I/O error: the run waits, below
         Finish(run, granq::v1::FAILED, std::string("checkpoint unreadable: ") + e.what(), policy);
         return Started::kRan;
       }
@@ -923,6 +944,19 @@ JobManager::Started JobManager::Execute(Run run, Active& active) {
     Finish(run, granq::v1::FAILED, std::string("cannot resume from checkpoint: ") + e.what(),
            policy);
   } catch (const std::exception& e) {
+    if (auto reason = StorageFailure(e)) {
+      // A read failed for a storage reason before the run got going (its spec, checkpoint or
+      // outputs): the run goes back to the queue, in its place, once that can be recorded.
+      Log(LogLevel::kWarning, "run %s goes back to the queue: %s", run.id().c_str(),
+          reason->c_str());
+      run.set_state(granq::v1::QUEUED);
+      try {
+        RunWithRetry([&] { store_->UpdateRun(run); }, policy);
+      } catch (const WritesAbandoned&) {
+        return Started::kRan;  // shutting down: RUNNING in the store, resumed at the next start
+      }
+      return Started::kRequeued;
+    }
     Log(LogLevel::kError, "run %s failed: %s", run.id().c_str(), e.what());
     Finish(run, granq::v1::FAILED, RunError(e), policy);
   }

@@ -63,14 +63,18 @@ const char* CodeName(grpc::StatusCode code) {
   }
 }
 
-// Runs a handler body, turning any escaping exception into INTERNAL.
+// Runs a handler body, turning any escaping exception into INTERNAL (a store error without its
+// SQL, which only the log gets).
 template <typename F>
 grpc::Status Guarded(F&& body) {
   try {
     return body();
+  } catch (const StoreError& e) {
+    Log(LogLevel::kError, "handler failed: %s", e.what());
+    return ToGrpcStatus({StatusCode::kInternal, "job database error: " + e.reason()});
   } catch (const std::exception& e) {
     Log(LogLevel::kError, "handler failed: %s", e.what());
-    return grpc::Status(grpc::StatusCode::INTERNAL, e.what());
+    return ToGrpcStatus({StatusCode::kInternal, e.what()});
   } catch (...) {
     return grpc::Status(grpc::StatusCode::INTERNAL, "unknown error");
   }

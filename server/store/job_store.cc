@@ -164,11 +164,22 @@ void InsertSpec(Database& db, const std::string& run_id, granq::v1::RunSpec* spe
 
 // v1 -> v2: every run's spec moves from its row to run_specs.
 void SplitSpecsOutOfRuns(Database& db) {
-  Statement select(db, "SELECT id, run FROM runs");
+  // The ids first: a table must not be changed while a query over it is still stepping.
+  std::vector<std::string> ids;
+  {
+    Statement select(db, "SELECT id FROM runs");
+    while (select.Step()) ids.push_back(select.ColumnText(0));
+  }
+  Statement select(db, "SELECT run FROM runs WHERE id = ?1");
   Statement update(db, "UPDATE runs SET run = ?2 WHERE id = ?1");
-  while (select.Step()) {
-    const std::string id = select.ColumnText(0);
-    auto run = Parse<granq::v1::Run>(select.ColumnBlob(1), "run");
+  for (const auto& id : ids) {
+    granq::v1::Run run;
+    {
+      ScopedReset reset(select);
+      select.Bind(1, id);
+      if (!select.Step()) continue;
+      run = Parse<granq::v1::Run>(select.ColumnBlob(0), "run");
+    }
     InsertSpec(db, id, run.mutable_spec());
     run.clear_spec();
     const std::string bytes = Serialize(run);

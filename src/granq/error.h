@@ -24,9 +24,17 @@ class CheckpointError : public Error {
   using Error::Error;
 };
 
+// A file that cannot be read, written or parsed. error_number is the errno of a failed system
+// call (0 for a file whose content is wrong), so that a caller can tell a full disk (ENOSPC)
+// from a bad file.
 class IoError : public Error {
  public:
-  using Error::Error;
+  explicit IoError(const std::string& message, int error_number = 0)
+      : Error(message), error_number_(error_number) {}
+  int error_number() const { return error_number_; }
+
+ private:
+  int error_number_;
 };
 
 }  // namespace granq

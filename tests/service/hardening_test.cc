@@ -1003,6 +1003,22 @@ TEST_F(Hardening, RevokedTokensEndTheirStreamsAndBadTokensFilesAreRefused) {
   struct stat info {};
   ASSERT_EQ(::stat(open_file.c_str(), &info), 0);
   EXPECT_EQ(info.st_mode & 0777, 0600u);
+  // add-token keeps the file readable: a no-tokens line goes, a last line without its newline
+  // gets one, and no user may be called no-tokens.
+  std::ofstream(open_file, std::ios::trunc) << "# nobody for now\nno-tokens\n";
+  const std::string frank = FirstLine(AddToken(open_file, "frank", &code));
+  EXPECT_EQ(code, 0);
+  std::ofstream(open_file, std::ios::app) << "# no newline at the end";
+  AddToken(open_file, "grace", &code);
+  EXPECT_EQ(code, 0);
+  EXPECT_FALSE(Contains(ReadText(open_file), "no-tokens")) << ReadText(open_file);
+  EXPECT_NE(AddToken(open_file, "no-tokens", &code, true).find("no-tokens"), std::string::npos);
+  EXPECT_NE(code, 0);
+  Daemon check(dir_ / "data3", 1, open_file.string());
+  grpc::ClientContext ctx;
+  ctx.AddMetadata("authorization", "Bearer " + frank);
+  granq::v1::ListRunsResponse listed;
+  EXPECT_TRUE(check.stub().ListRuns(&ctx, granq::v1::ListRunsRequest(), &listed).ok());
 }
 
 // Files under runs/ that the store does not name (a checkpoint written just before a crash,

@@ -17,25 +17,28 @@ namespace fs = std::filesystem;
 void WriteFileAtomically(const fs::path& path, const std::string& contents) {
   const fs::path tmp = path.string() + ".tmp";
   const int fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
-  if (fd < 0) throw IoError("cannot write " + tmp.string() + ": " + std::strerror(errno));
+  if (fd < 0) {
+    const int error = errno;
+    throw IoError("cannot write " + tmp.string() + ": " + std::strerror(error), error);
+  }
   size_t done = 0;
   while (done < contents.size()) {
     const ssize_t n = ::write(fd, contents.data() + done, contents.size() - done);
     if (n < 0 && errno == EINTR) continue;
     if (n <= 0) {
-      const std::string reason = std::strerror(errno);
+      const int error = n < 0 ? errno : ENOSPC;  // a write of 0 bytes: no room
       ::close(fd);
       ::unlink(tmp.c_str());  // a partial file would hold the space a full disk lacks
-      throw IoError("cannot write " + tmp.string() + ": " + reason);
+      throw IoError("cannot write " + tmp.string() + ": " + std::strerror(error), error);
     }
     done += static_cast<size_t>(n);
   }
   const bool synced = ::fsync(fd) == 0;
   const int sync_errno = errno;
   if (::close(fd) != 0 || !synced) {
-    const std::string reason = std::strerror(synced ? errno : sync_errno);
+    const int error = synced ? errno : sync_errno;
     ::unlink(tmp.c_str());
-    throw IoError("cannot sync " + tmp.string() + ": " + reason);
+    throw IoError("cannot sync " + tmp.string() + ": " + std::strerror(error), error);
   }
   fs::rename(tmp, path);
   // Make the rename itself durable.
@@ -49,7 +52,11 @@ void WriteFileAtomically(const fs::path& path, const std::string& contents) {
 
 std::string ReadFile(const fs::path& path) {
   std::ifstream in(path, std::ios::binary);
-  if (!in) throw IoError("cannot read " + path.string());
+  if (!in) {
+    const int error = errno;
+    throw IoError("cannot read " + path.string() + (error ? ": " + std::string(std::strerror(error)) : ""),
+                  error);
+  }
   std::ostringstream s;
   s << in.rdbuf();
   return s.str();
