@@ -31,10 +31,22 @@ find_package(OpenMP REQUIRED COMPONENTS CXX)
 find_package(Protobuf REQUIRED)
 find_package(gRPC CONFIG REQUIRED)
 
+include(GNUInstallDirs)
+
 add_subdirectory(src)
 add_subdirectory(proto)
 add_subdirectory(server)
 add_subdirectory(client)
+
+# `cmake --install build` (prefix /usr/local by default): the three programs, the systemd unit
+# where systemd looks for local units (its ExecStart is PREFIX/bin/granqd), and the example
+# configuration, tokens file and specs beside the documentation.
+install(FILES deploy/systemd/granqd.service DESTINATION lib/systemd/system)
+install(FILES deploy/systemd/granqd.conf.example deploy/systemd/tokens.example
+        DESTINATION ${CMAKE_INSTALL_DOCDIR}/examples)
+install(DIRECTORY deploy/specs/ DESTINATION ${CMAKE_INSTALL_DOCDIR}/examples/specs)
+install(FILES README.md LICENSE CITATION.cff docs/physics.md docs/interfaces.md docs/service.md
+        DESTINATION ${CMAKE_INSTALL_DOCDIR})
 
 if(GRANQ_BUILD_TESTS)
   enable_testing()

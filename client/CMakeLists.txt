@@ -6,3 +6,5 @@ target_link_libraries(granq_client_lib PUBLIC granq_proto granq_spec gRPC::grpc+
 
 add_executable(granq main.cc)
 target_link_libraries(granq PRIVATE granq_client_lib granq_warnings)
+
+install(TARGETS granq RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})

@@ -293,7 +293,7 @@ std::string GnuplotQuoted(const std::string& text) {
 
 // granq plot: three panels by gnuplot (pngcairo or svg): T(t) on log-log axes with Haff's law
 // for the run's parameters, T(t) = T0 / (1 + t/t0)^2 with 1/t0 = (1 - e^2) omega_E(T0) / 6
-// (BRIEF.md section 4; the neutral gas's law, the reference for a charged one); the collision
+// (docs/physics.md, Checks; the neutral gas's law, the reference for a charged one); the collision
 // rate and omega / omega_Enskog; and g(r) (eqs. 3.14-3.15) when the run has one.
 int Plot(Context& c, const std::string& run_id, const std::string& out) {
   const auto dot = out.rfind('.');

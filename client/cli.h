@@ -1,4 +1,4 @@
-// The granq command-line client (BRIEF.md section 5): verbs submit, list, show, watch, cancel,
+// The granq command-line client (docs/interfaces.md, CLI verbs): verbs submit, list, show, watch, cancel,
 // telemetry, rdf, snapshot against granqd over gRPC.
 #pragma once
 

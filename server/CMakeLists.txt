@@ -12,7 +12,7 @@ target_link_libraries(granq_spec
   PUBLIC granq_engine granq_proto
   PRIVATE granq_warnings)
 
-# granq-sim: the batch runner (BRIEF.md section 5).
+# granq-sim: the batch runner (docs/interfaces.md).
 add_executable(granq-sim sim/granq_sim_main.cc)
 target_link_libraries(granq-sim PRIVATE granq_spec granq_engine granq_warnings)
 
@@ -108,3 +108,5 @@ add_executable(granqd daemon/granqd_main.cc)
 target_link_libraries(granqd PRIVATE granq_server_lib granq_http gRPC::grpc++_reflection
                       granq_warnings)
 target_compile_definitions(granqd PRIVATE GRANQ_VERSION="${PROJECT_VERSION}")
+
+install(TARGETS granqd granq-sim RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})

@@ -23,7 +23,7 @@ add_library(granq_engine STATIC
   granq/simulation.cc
 )
 target_include_directories(granq_engine PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
-# FFTW 3 for PPPM: bookworm ships no CMake config for it, only pkg-config (TOOLCHAIN.md sec. 2).
+# FFTW 3 for PPPM: Debian 12 ships no CMake config for it, only pkg-config.
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(FFTW3 REQUIRED IMPORTED_TARGET fftw3)
 target_link_libraries(granq_engine PUBLIC Eigen3::Eigen OpenMP::OpenMP_CXX PkgConfig::FFTW3

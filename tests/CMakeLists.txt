@@ -9,3 +9,14 @@ add_subdirectory(dashboard)
 if(GRANQ_BUILD_BENCHMARKS)
   add_subdirectory(benchmarks)
 endif()
+
+# Comments and documents cite files of this repository (docs/, the seed thesis's equations),
+# never documents outside it or issue numbers. (The brackets keep this line from matching.)
+add_test(NAME SourcesCiteOnlyTheRepository
+  COMMAND sh -c "! grep -rnE --exclude-dir=node_modules 'BRI[E]F|STY[L]E\\.md|TOOL[C]HAIN|SL[U]RM\\.md|\\.\\./sh[a]red|[Ii]ss[u]e [0-9]+' src server client tests proto docs deploy README.md CMakeLists.txt"
+  WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
+
+# `cmake --install` puts the programs, the systemd unit and the examples where the unit and the
+# README say.
+add_test(NAME InstallPutsEverythingWhereTheUnitLooks
+  COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/install/check_install.sh ${PROJECT_BINARY_DIR})

@@ -1,4 +1,4 @@
-// The dashboard's static files (issue 7), embedded into granqd at build time: CMake runs `npm ci`
+// The dashboard's static files, embedded into granqd at build time: CMake runs `npm ci`
 // on server/http/dashboard/package-lock.json into the build directory and
 // server/http/dashboard/embed_assets.cmake turns the page's own files and the plotting library's
 // dist files into byte arrays (a generated dashboard_assets.cc). granqd reads no asset directory.

@@ -1,4 +1,4 @@
-// The only code that touches both engine types and granq.v1 protos (STYLE.md 2.15).
+// The only code that touches both engine types and granq.v1 protos: the proto is the versioned contract, the engine types its implementation.
 #pragma once
 
 #include "granq/coulomb/coulomb_solver.h"

@@ -1,4 +1,4 @@
-// granq-sim: runs one spec to completion in this process (BRIEF.md section 5).
+// granq-sim: runs one spec to completion in this process (docs/interfaces.md).
 //   granq-sim SPEC.json --out DIR [--threads K] [--quiet] [--forces FILE]
 //   granq-sim [SPEC.json] --resume DIR [--threads K] [--forces FILE]
 // Writes DIR/spec.json (the spec with its defaults spelled out), DIR/telemetry.csv,

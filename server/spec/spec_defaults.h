@@ -1,4 +1,4 @@
-// The one place that holds the defaults and limits of a granq.v1.RunSpec (BRIEF.md section 5).
+// The one place that holds the defaults and limits of a granq.v1.RunSpec (docs/interfaces.md).
 // Used by validation (ranges), ApplyDefaults and ToSimulationConfig (defaults), so that the three
 // can never disagree.
 #pragma once

@@ -1,4 +1,4 @@
-// Validation of a granq.v1.RunSpec before any engine object exists (BRIEF.md section 5).
+// Validation of a granq.v1.RunSpec before any engine object exists (docs/interfaces.md, Run specification).
 // Thread-safe (no shared state).
 #pragma once
 

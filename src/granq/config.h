@@ -1,6 +1,6 @@
 // Plain C++ description of one run: what the engine needs, nothing of protobuf or JSON.
 // The spec layer (server/spec) converts a validated granq.v1.RunSpec into this struct.
-// Units: Gaussian with k_B = 1 (BRIEF.md section 1); lengths in any unit, usually d = 1.
+// Units: Gaussian with k_B = 1 (docs/physics.md, Model); lengths in any unit, usually d = 1.
 #pragma once
 
 #include <cstdint>
@@ -46,7 +46,7 @@ struct SimulationConfig {
   uint64_t seed = 1;
   CoulombMethod coulomb_method = CoulombMethod::kMinimumImage;
   double coulomb_accuracy = 1e-4;  // relative RMS force error (Ewald, PPPM)
-  double time_step = 0.0;          // 0 = adaptive (BRIEF section 2.4)
+  double time_step = 0.0;          // 0 = adaptive (docs/physics.md, Algorithm)
   double max_overlap = 0.01;       // largest overlap allowed, in units of d
   StopCondition stop;
   OutputSchedule output;

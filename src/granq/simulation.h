@@ -26,7 +26,7 @@ namespace granq {
 
 // Carnahan-Starling contact value g(d+) = (1 - nu/2) / (1 - nu)^3.
 double CarnahanStarlingContact(double packing_fraction);
-// Enskog collision frequency per particle, omega_E = 4 d^2 n g(d) sqrt(pi T / m) (BRIEF 4).
+// Enskog collision frequency per particle, omega_E = 4 d^2 n g(d) sqrt(pi T / m) (docs/physics.md, Checks).
 double EnskogFrequency(double diameter, double density, double packing_fraction, double temperature,
                        double mass);
 
@@ -51,7 +51,7 @@ class Simulation {
   // One hybrid step with the time step of NextTimeStep().
   void Step();
   // The time step the next Step() takes: the fixed config.time_step, or the adaptive bound
-  // that keeps new overlaps below max_overlap * d (BRIEF 2.4):
+  // that keeps new overlaps below max_overlap * d (docs/physics.md, Algorithm):
   //   2 v_max dt + a_max dt^2 <= max_overlap d   (relative displacement of any pair in a step)
   //   omega_p dt <= 0.05,  omega_p = sqrt(4 pi n q^2 / m)   (resolves the plasma oscillation)
   // and never past stop.time.

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# granq against LAMMPS on the same configurations, and granq's scaling (issue 6, items 1 and 3).
+# granq against LAMMPS on the same configurations, and granq's scaling.
 #   tests/benchmarks/lammps_side_by_side.sh            side by side: minimum image vs coul/cut
 #                                                      (N=1000), Ewald (N=1000), PPPM at measured
 #                                                      errors ~1e-4 and ~1e-5 (N=8000, 64000)

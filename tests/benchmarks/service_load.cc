@@ -1,4 +1,4 @@
-// Bounded load test of a granqd on loopback (issue 5): S concurrent telemetry subscribers on
+// Bounded load test of a granqd on loopback: S concurrent telemetry subscribers on
 // one long run, then R submits from T threads; prints submit latency percentiles and whether
 // every subscriber got every sample exactly once. Stops by itself.
 //   service_load HOST:PORT [subscribers=50] [submits=200] [threads=8]

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# What granqd adds to a run's wall time, against granq-sim on the same spec (issue 6: < 3 %).
+# What granqd adds to a run's wall time, against granq-sim on the same spec (the target: < 3 %).
 # Both run the engine on one thread; they alternate, REPS times each, and the medians are
 # compared. The service time is the user's: from `granq submit --watch` to its exit (submit,
 # scheduling, the run with its SQLite commits and telemetry stream, the final state).

@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""granq against LAMMPS on the same configurations (issue 6, items 1 and 3).
+"""granq against LAMMPS on the same configurations.
 
 Driven by tests/benchmarks/lammps_side_by_side.sh, which installs LAMMPS, OpenMPI and numpy and
 builds granq first. Two modes:

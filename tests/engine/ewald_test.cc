@@ -520,7 +520,7 @@ TEST(EwaldVersusMinimumImage, AgreeOnTheEnergyOfAWeaklyCoupledGasNotOnACrystal) 
   RecordProperty("gas_energy_difference", std::to_string(gas_energy_difference));
   RecordProperty("gas_force_difference", std::to_string(gas_force_difference));
   RecordProperty("crystal_force_difference", std::to_string(crystal_force_difference));
-  // BRIEF section 2: the energies agree to about 0.5 % at Gamma <= 10. The forces of single
+  // docs/physics.md, Coulomb: the energies agree to about 0.5 % at Gamma <= 10. The forces of single
   // particles differ by the field of the far images (about 15 % RMS here), which averages out
   // in the dynamics the seed studies.
   EXPECT_LT(gas_energy_difference, 0.01);

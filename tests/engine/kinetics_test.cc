@@ -1,4 +1,4 @@
-// Kinetic theory checks of the hybrid algorithm for uncharged spheres (BRIEF.md section 4):
+// Kinetic theory checks of the hybrid algorithm for uncharged spheres (docs/physics.md, Checks):
 // the Enskog collision frequency, Haff's law and the per-collision cooling clock, and the
 // equipartition of perfectly rough elastic spheres.
 #include <gtest/gtest.h>
@@ -54,7 +54,7 @@ TEST_P(EnskogRate, ElasticGasCollidesAtTheEnskogFrequency) {
   const auto c = Equilibrated(HardSphereGas(1000, nu, 1.0, 21), 10.0);
   Simulation sim(c);
   const double omega_e = EnskogFrequency(1.0, Density(c), nu, sim.temperature(), 1.0);
-  // 60000 collisions: Poisson error 0.4 %, well inside the 3 % of BRIEF section 4.
+  // 60000 collisions: Poisson error 0.4 %, well inside the 3 % the check allows (docs/physics.md, Checks).
   const double duration = 2.0 * 60000 / (c.particles * omega_e);
   const int64_t c0 = sim.collisions();
   const double t0 = sim.time();
@@ -73,7 +73,7 @@ INSTANTIATE_TEST_SUITE_P(PackingFractions, EnskogRate, ::testing::Values(0.05, 0
 
 TEST(HaffLaw, FreelyCoolingGasFollowsHaffWhileTemperatureFallsTenfold) {
   // e_n = 0.95, nu = 0.1, N = 1000: L = 17.4 is 0.56 of the shear-mode length
-  // L_c = 10.8 l / sqrt(1 - e^2) = 31.3, so the gas stays homogeneous (BRIEF section 4).
+  // L_c = 10.8 l / sqrt(1 - e^2) = 31.3, so the gas stays homogeneous (docs/physics.md, Checks).
   const double e = 0.95, nu = 0.1;
   const auto c = Equilibrated(HardSphereGas(1000, nu, e, 8), 10.0);
   const double length = BoxLength(c), n = Density(c);

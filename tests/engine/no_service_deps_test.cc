@@ -1,5 +1,5 @@
 // The engine knows nothing of the service: no source under src/ includes gRPC, protobuf or
-// SQLite (STYLE.md 2.1).
+// SQLite: the service links the engine, never the other way round.
 #include <gtest/gtest.h>
 
 #include <filesystem>

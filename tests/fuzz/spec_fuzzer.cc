@@ -1,4 +1,4 @@
-// Fuzz target for the run-spec parser and validation (issue 5): any byte string goes through
+// Fuzz target for the run-spec parser and validation: any byte string goes through
 // protobuf's JSON parser and, if it parses, through ValidateRunSpec, ApplyDefaults and the
 // conversion to the engine config. Nothing may crash, hang or allocate without bound.
 //   libFuzzer (clang, -DGRANQ_FUZZ=ON): build/fuzz/bin/spec_fuzzer tests/fuzz/corpus

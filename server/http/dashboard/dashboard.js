@@ -1,4 +1,4 @@
-// granq dashboard (issue 7): the runs of a granqd and live plots of one run's telemetry.
+// granq dashboard: the runs of a granqd and live plots of one run's telemetry.
 // Plain JS on granqd's HTTP API (server/http/http_server.h); plots by uPlot, embedded in granqd.
 //   GET /api/runs, /api/runs/ID            the list (every 2 s) and the selected run
 //   GET /api/runs/ID/telemetry?from=SEQ    Server-Sent Events read with fetch() and a stream
@@ -123,7 +123,7 @@
     node.textContent = text;
   }
 
-  // ---- the gas: geometry, Enskog's frequency, Haff's law (BRIEF.md sections 1 and 4) -----------
+  // ---- the gas: geometry, Enskog's frequency, Haff's law (docs/physics.md) -----------------------
   function gasOf(spec) {
     const N = Number(spec.particles);
     const d = spec.diameter ?? 1;

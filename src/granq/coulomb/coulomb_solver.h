@@ -1,4 +1,4 @@
-// Coulomb solvers behind one interface, chosen once at run start (BRIEF.md section 2).
+// Coulomb solvers behind one interface, chosen once at run start (docs/physics.md, Coulomb).
 // Equal point charges q in the periodic cube; Gaussian units, pair energy q^2 / r.
 #pragma once
 

@@ -3,7 +3,7 @@
 // (Brush, Sahlin & Teller 1966; seed sec. 3.2.2).
 //
 // The energy adds the background term -(N^2 q^2 / 2L) C with C = 3 ln(2 + sqrt 3) - pi/2, the
-// integral of 1/r over the unit cube centred on the charge (BRIEF.md section 2), so that it is
+// integral of 1/r over the unit cube centred on the charge (docs/physics.md, Coulomb), so that it is
 // comparable with the Ewald energy of the One Component Plasma.
 //
 // The pair sum runs in box units s = r / L (the nearest image is then s - round(s)), and the

@@ -1,4 +1,4 @@
-// The files of a batch run (BRIEF.md section 5, granq-sim): DIR/telemetry.csv, DIR/rdf.csv,
+// The files of a batch run (granq-sim; docs/interfaces.md): DIR/telemetry.csv, DIR/rdf.csv,
 // DIR/snapshots/step_<step>.xyz, DIR/checkpoints/checkpoint.bin and DIR/warnings.log.
 // Whole files are replaced atomically (write to a temporary, fsync, rename), so a crash leaves
 // either the old or the new version, never a torn one.

@@ -1,4 +1,4 @@
-// One telemetry sample, with the field names of BRIEF.md section 3 (proto and CSV columns).
+// One telemetry sample, with the field names of docs/physics.md, Observables (proto and CSV columns).
 #pragma once
 
 #include <cstdint>
