@@ -3,13 +3,16 @@
 #include <google/protobuf/util/json_util.h>
 #include <google/protobuf/util/time_util.h>
 #include <grpcpp/grpcpp.h>
+#include <sys/wait.h>
 #include <unistd.h>
 
 #include <algorithm>
+#include <cerrno>
 #include <cinttypes>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <cstring>
 #include <fstream>
 #include <iterator>
 #include <map>
@@ -17,6 +20,7 @@
 #include <numbers>
 #include <optional>
 #include <random>
+#include <set>
 #include <string>
 #include <vector>
 
@@ -87,10 +91,13 @@ int Fail(const grpc::Status& s, const std::string& server) {
   return Describe(s.error_code()).exit_code;
 }
 
-std::string Json(const google::protobuf::Message& m) {
+// Protobuf's JSON mapping with every field, zero-valued ones included (a sample at step 0 has
+// "step": "0", not no step); `pretty` for one object on many lines, else one line.
+std::string Json(const google::protobuf::Message& m, bool pretty = true) {
   std::string out;
   google::protobuf::util::JsonPrintOptions options;
-  options.add_whitespace = true;
+  options.add_whitespace = pretty;
+  options.always_print_primitive_fields = true;
   options.preserve_proto_field_names = false;
   (void)google::protobuf::util::MessageToJsonString(m, &out, options);
   return out;
@@ -179,9 +186,7 @@ int Watch(Context& c, const std::string& run_id, int64_t from_seq) {
       attempts = 0;
       next = s.seq() + 1;
       if (c.json) {
-        std::string line;
-        (void)google::protobuf::util::MessageToJsonString(s, &line);
-        std::printf("%s\n", line.c_str());
+        std::printf("%s\n", Json(s, false).c_str());
       } else {
         const double progress = config ? granq::RunProgress(*config, FromProto(s)) : 0.0;
         if (interactive) std::fprintf(stderr, "\r\033[K");
@@ -284,6 +289,24 @@ grpc::Status StoredTelemetry(Context& c, const std::string& run_id, Run* run,
   return grpc::Status::OK;
 }
 
+// A string as a JSON string literal.
+std::string JsonQuoted(const std::string& text) {
+  std::string out = "\"";
+  for (unsigned char ch : text) {
+    if (ch == '"' || ch == '\\') {
+      out += '\\';
+      out += static_cast<char>(ch);
+    } else if (ch < 0x20) {
+      char escaped[8];
+      std::snprintf(escaped, sizeof escaped, "\\u%04x", ch);
+      out += escaped;
+    } else {
+      out += static_cast<char>(ch);
+    }
+  }
+  return out + "\"";
+}
+
 // A string as a gnuplot single-quoted literal.
 std::string GnuplotQuoted(const std::string& text) {
   std::string out = "'";
@@ -380,21 +403,51 @@ int Plot(Context& c, const std::string& run_id, const std::string& out) {
   }
   script += "unset multiplot\n";
 
-  FILE* gnuplot = ::popen("gnuplot 2>&1", "w");
-  if (gnuplot == nullptr) {
-    std::fprintf(stderr, "granq: plot needs gnuplot (Debian package gnuplot-nox)\n");
+  // gnuplot falls back to its stdout when it cannot open the output: check the path first, and
+  // never let its output reach the terminal; what it says on stderr is kept for the error.
+  {
+    std::FILE* probe = std::fopen(out.c_str(), "w");
+    if (probe == nullptr) {
+      std::fprintf(stderr, "granq: plot: cannot write %s: %s\n", out.c_str(), std::strerror(errno));
+      return 1;
+    }
+    std::fclose(probe);
+  }
+  char messages[] = "/tmp/granq-plot-XXXXXX";
+  const int messages_fd = ::mkstemp(messages);
+  if (messages_fd < 0) return CannotWrite(messages);
+  ::close(messages_fd);
+  const std::string command = "gnuplot > /dev/null 2> " + std::string(messages);
+  FILE* gnuplot = ::popen(command.c_str(), "w");
+  int status = -1;
+  if (gnuplot != nullptr) {
+    std::fwrite(script.data(), 1, script.size(), gnuplot);
+    status = ::pclose(gnuplot);
+  }
+  std::string said;
+  try {
+    said = granq::ReadFile(messages);
+  } catch (const std::exception&) {
+  }
+  ::unlink(messages);
+  const int code = status >= 0 && WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+  if (code != 0) {
+    if (code == 127) {
+      std::fprintf(stderr, "granq: plot needs gnuplot (Debian package gnuplot-nox)\n");
+    } else {
+      std::fprintf(stderr, "granq: plot: gnuplot exited with status %d writing %s%s%s\n", code,
+                   out.c_str(), said.empty() ? "" : ":\n", said.c_str());
+    }
+    std::remove(out.c_str());
     return 1;
   }
-  std::fwrite(script.data(), 1, script.size(), gnuplot);
-  const int status = ::pclose(gnuplot);
-  if (status != 0) {
-    std::fprintf(stderr,
-                 "granq: gnuplot failed (exit status %d; is gnuplot-nox installed?) writing %s\n",
-                 status, out.c_str());
-    return 1;
+  if (c.json) {
+    std::printf("{\"run\": \"%s\", \"file\": %s, \"samples\": %zu, \"rdf\": %s}\n", run_id.c_str(),
+                JsonQuoted(out).c_str(), samples.size(), has_rdf ? "true" : "false");
+  } else {
+    std::printf("wrote %s: T(t) with Haff's law, collision rate%s of run %s (%zu samples)\n",
+                out.c_str(), has_rdf ? ", g(r)" : "", run_id.c_str(), samples.size());
   }
-  std::printf("wrote %s: T(t) with Haff's law, collision rate%s of run %s (%zu samples)\n",
-              out.c_str(), has_rdf ? ", g(r)" : "", run_id.c_str(), samples.size());
   return 0;
 }
 
@@ -457,6 +510,9 @@ int RunCli(const std::vector<std::string>& all) {
   c.channel = grpc::CreateCustomChannel(c.server, credentials, channel_args);
   c.stub = granq::v1::Simulation::NewStub(c.channel);
   const std::string verb = args[0];
+  static const std::set<std::string> kVerbs = {"submit",    "list", "show",     "watch", "cancel",
+                                               "telemetry", "rdf",  "snapshot", "plot"};
+  if (kVerbs.count(verb) == 0) return Usage(("unknown verb " + verb).c_str());
   auto need_run = [&]() -> std::optional<std::string> {
     if (args.size() < 2) return std::nullopt;
     return args[1];
@@ -570,7 +626,12 @@ int RunCli(const std::vector<std::string>& all) {
     if (auto s = StoredTelemetry(c, *run_id, &run, &samples); !s.ok()) return Fail(s, c.server);
     for (const auto& sample : samples) out << granq::TelemetryCsvRow(FromProto(sample)) << "\n";
     if (!out) return CannotWrite(flags["--csv"]);
-    std::printf("wrote %zu samples to %s\n", samples.size(), flags["--csv"].c_str());
+    if (c.json) {
+      std::printf("{\"run\": \"%s\", \"file\": %s, \"samples\": %zu}\n", run_id->c_str(),
+                  JsonQuoted(flags["--csv"]).c_str(), samples.size());
+    } else {
+      std::printf("wrote %zu samples to %s\n", samples.size(), flags["--csv"].c_str());
+    }
     return 0;
   }
   if (verb == "plot") {
@@ -642,9 +703,17 @@ int RunCli(const std::vector<std::string>& all) {
     if (auto s = reader->Finish(); !s.ok()) return Fail(s, c.server);
     std::ofstream out(flags["--xyz"]);
     if (!(out << granq::ToExtendedXyz(snapshot))) return CannotWrite(flags["--xyz"]);
-    std::printf("wrote snapshot %d of run %s (step %" PRId64 ", %td particles) to %s\n",
-                chunk.info().index(), run_id->c_str(), snapshot.step,
-                static_cast<ptrdiff_t>(snapshot.position.rows()), flags["--xyz"].c_str());
+    if (c.json) {
+      std::printf("{\"run\": \"%s\", \"index\": %d, \"step\": %" PRId64
+                  ", \"time\": %.17g, \"particles\": %td, \"file\": %s}\n",
+                  run_id->c_str(), chunk.info().index(), snapshot.step, snapshot.time,
+                  static_cast<ptrdiff_t>(snapshot.position.rows()),
+                  JsonQuoted(flags["--xyz"]).c_str());
+    } else {
+      std::printf("wrote snapshot %d of run %s (step %" PRId64 ", %td particles) to %s\n",
+                  chunk.info().index(), run_id->c_str(), snapshot.step,
+                  static_cast<ptrdiff_t>(snapshot.position.rows()), flags["--xyz"].c_str());
+    }
     return 0;
   }
   return Usage(("unknown verb " + verb).c_str());

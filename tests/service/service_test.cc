@@ -9,6 +9,7 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <chrono>
 #include <filesystem>
 #include <fstream>
@@ -247,6 +248,8 @@ TEST_F(Service, CliSubmitWatchRdfSnapshot) {
   EXPECT_EQ(run_cli("show does-not-exist"), 3);
   EXPECT_EQ(run_cli("cancel " + id), 4);
   EXPECT_EQ(run_cli("frobnicate"), 2);
+  EXPECT_NE(granq::ReadFile(dir_ / "cli.txt").find("unknown verb frobnicate"), std::string::npos)
+      << granq::ReadFile(dir_ / "cli.txt");
 
   // granq plot: a PNG of the size asked (IHDR), an SVG with the three panels' titles.
   ASSERT_EQ(run_cli("plot " + id + " --out " + (dir_ / "plot.png").string()), 0)
@@ -269,6 +272,31 @@ TEST_F(Service, CliSubmitWatchRdfSnapshot) {
   for (const char* text : {"Haff", "collision rate", "g(r), 8 samples"})
     EXPECT_NE(svg.find(text), std::string::npos) << text;
   EXPECT_EQ(run_cli("plot " + id + " --out " + (dir_ / "plot.jpg").string()), 2);
+  // An unwritable path: a clear error, and none of the image on the terminal.
+  EXPECT_EQ(run_cli("plot " + id + " --out /no/such/dir/p.png"), 1);
+  const std::string refused = granq::ReadFile(dir_ / "cli.txt");
+  EXPECT_NE(refused.find("plot: cannot write /no/such/dir/p.png: No such file or directory"),
+            std::string::npos)
+      << refused;
+  EXPECT_EQ(refused.find("PNG"), std::string::npos) << refused;
+  EXPECT_LT(refused.size(), 200u);
+
+  // --json: one object per line for streams, zero-valued fields included; the file-writing
+  // verbs say what they wrote.
+  ASSERT_EQ(run_cli("--json watch " + id), 0);
+  const std::string watched = granq::ReadFile(dir_ / "cli.txt");
+  const std::string first = watched.substr(0, watched.find('\n'));
+  for (const char* field :
+       {"\"seq\":\"0\"", "\"step\":\"0\"", "\"time\":0", "\"collisions\":\"0\""}) {
+    EXPECT_NE(first.find(field), std::string::npos) << field << " in " << first;
+  }
+  EXPECT_EQ(std::count(watched.begin(), watched.end(), '\n'), 81) << watched;
+  ASSERT_EQ(run_cli("--json snapshot " + id + " --xyz " + (dir_ / "s2.xyz").string()), 0);
+  EXPECT_NE(granq::ReadFile(dir_ / "cli.txt").find("\"particles\": 300"), std::string::npos)
+      << granq::ReadFile(dir_ / "cli.txt");
+  ASSERT_EQ(run_cli("--json telemetry " + id + " --csv " + (dir_ / "t.csv").string()), 0);
+  EXPECT_NE(granq::ReadFile(dir_ / "cli.txt").find("\"samples\": 81"), std::string::npos)
+      << granq::ReadFile(dir_ / "cli.txt");
 }
 
 TEST_F(Service, StalledSubscriberNeitherSlowsTheRunNorMissesSamples) {
