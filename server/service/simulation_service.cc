@@ -537,17 +537,24 @@ class SimulationService::TelemetryStream final
   grpc::Status final_status_;
 };
 
-grpc::ServerWriteReactor<grpc::ByteBuffer>* SimulationService::StreamTelemetry(
+// A stream reactor that owns itself until gRPC is done with it, begun on the executor.
+template <typename Stream>
+grpc::ServerWriteReactor<grpc::ByteBuffer>* SimulationService::StartStream(
     grpc::CallbackServerContext* context, const grpc::ByteBuffer* request) {
-  auto stream = std::make_shared<TelemetryStream>(*this, context);
+  auto stream = std::make_shared<Stream>(*this, context);
   stream->self_ = stream;
   std::string bytes;
   if (!Flatten(*request, &bytes)) bytes.clear();
-  TelemetryStream* raw = stream.get();
+  Stream* raw = stream.get();
   if (!executor_.Post([stream, bytes = std::move(bytes)] { stream->Begin(bytes); })) {
     raw->End(grpc::Status(grpc::StatusCode::RESOURCE_EXHAUSTED, "granqd is busy; retry"));
   }
   return raw;
+}
+
+grpc::ServerWriteReactor<grpc::ByteBuffer>* SimulationService::StreamTelemetry(
+    grpc::CallbackServerContext* context, const grpc::ByteBuffer* request) {
+  return StartStream<TelemetryStream>(context, request);
 }
 
 // GetSnapshot: the snapshot file, verified, in chunks of kParticlesPerChunk particles, each
@@ -659,15 +666,7 @@ class SimulationService::SnapshotStream final
 
 grpc::ServerWriteReactor<grpc::ByteBuffer>* SimulationService::GetSnapshot(
     grpc::CallbackServerContext* context, const grpc::ByteBuffer* request) {
-  auto stream = std::make_shared<SnapshotStream>(*this, context);
-  stream->self_ = stream;
-  std::string bytes;
-  if (!Flatten(*request, &bytes)) bytes.clear();
-  SnapshotStream* raw = stream.get();
-  if (!executor_.Post([stream, bytes = std::move(bytes)] { stream->Begin(bytes); })) {
-    raw->End(grpc::Status(grpc::StatusCode::RESOURCE_EXHAUSTED, "granqd is busy; retry"));
-  }
-  return raw;
+  return StartStream<SnapshotStream>(context, request);
 }
 
 }  // namespace granq::server

@@ -97,6 +97,9 @@ class SimulationService final : public SimulationRawService {
                                   const grpc::ByteBuffer* request_bytes,
                                   grpc::ByteBuffer* reply_bytes, const char* method,
                                   Handler<Request, Reply> handler);
+  template <typename Stream>
+  grpc::ServerWriteReactor<grpc::ByteBuffer>* StartStream(grpc::CallbackServerContext* context,
+                                                          const grpc::ByteBuffer* request);
   // The authenticated caller of a call.
   Result<Caller> Authenticate(const grpc::CallbackServerContext* context) const;
   // May the caller access run `run_id`?
