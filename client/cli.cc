@@ -140,6 +140,19 @@ void PrintRun(const Run& run) {
     }
     std::printf("\n");
   }
+  const auto& r = run.spec().resources();
+  if (r.has_cores() || !run.executor().empty()) {
+    std::printf("  resources %d core(s)", r.cores());
+    if (r.has_memory_mb()) std::printf("  %" PRId64 " MB", r.memory_mb());
+    if (r.has_time_limit()) {
+      std::printf("  time limit %" PRId64 " min", (r.time_limit().seconds() + 59) / 60);
+    }
+    if (!run.executor().empty()) std::printf("  executor %s", run.executor().c_str());
+    if (!run.job_id().empty()) {
+      std::printf(" job %s (attempt %d)", run.job_id().c_str(), run.attempt() + 1);
+    }
+    std::printf("\n");
+  }
   for (const auto& w : run.warnings()) std::printf("  warning: %s\n", w.c_str());
   if (!run.error().empty()) std::printf("  error: %s\n", run.error().c_str());
 }

@@ -1,5 +1,6 @@
 # granq_proto: C++ messages and gRPC stubs generated from the versioned contract granq/v1/.
 add_library(granq_proto STATIC
+  granq/v1/journal.proto
   granq/v1/run_spec.proto
   granq/v1/simulation_service.proto
   granq/v1/study.proto
@@ -17,13 +18,18 @@ protobuf_generate(TARGET granq_proto LANGUAGE grpc
   PROTOC_OUT_DIR ${CMAKE_CURRENT_BINARY_DIR})
 
 # granq_wire: what every program talking to granqd shares besides the stubs: run specs as JSON
-# (protobuf's JSON mapping) and the records of granq_formats to and from their messages. No engine.
+# (protobuf's JSON mapping), the records of granq_formats to and from their messages, and the run
+# journal a Slurm job writes and granqd follows (SHA-256 of its files by OpenSSL). No engine: the
+# journal's writer implements granq::RunSink, an interface of inline functions only.
+find_package(OpenSSL REQUIRED)
 add_library(granq_wire STATIC
+  wire/journal.cc
   wire/records.cc
   wire/spec_json.cc
 )
 target_include_directories(granq_wire PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
-target_link_libraries(granq_wire PUBLIC granq_proto granq_formats PRIVATE granq_warnings)
+target_link_libraries(granq_wire PUBLIC granq_proto granq_formats
+                      PRIVATE OpenSSL::Crypto granq_warnings)
 
 # granq_report: a study's results from its runs (StudyPointResults, for granqd and granq-sim
 # alike), its report (CSV, SVG figures, HTML) and the gnuplot runner the figures and `granq plot`

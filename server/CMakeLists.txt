@@ -7,6 +7,7 @@ add_library(granq_spec STATIC
   spec/field_error.cc
   spec/overlap.cc
   spec/proto_convert.cc
+  spec/resources.cc
   spec/study.cc
   spec/validate.cc
 )
@@ -21,15 +22,14 @@ target_link_libraries(granq-sim PRIVATE granq_spec granq_engine granq_report gra
 
 # granq_store: the durable job store (SQLite; docs/service.md) and its RAII wrapper.
 find_package(SQLite3 REQUIRED)
-find_package(OpenSSL REQUIRED)
 add_library(granq_store STATIC
   store/job_store.cc
   store/sqlite.cc
 )
 target_include_directories(granq_store PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(granq_store
-  PUBLIC granq_proto SQLite::SQLite3 OpenSSL::Crypto
-  PRIVATE granq_warnings)
+  PUBLIC granq_proto SQLite::SQLite3
+  PRIVATE granq_wire granq_warnings)
 
 # granq_server_lib: the job manager (no gRPC) and the thin gRPC service over it.
 add_library(granq_server_lib STATIC
@@ -40,6 +40,10 @@ add_library(granq_server_lib STATIC
   service/feed_waiter.cc
   service/from_run.cc
   service/job_manager.cc
+  service/local_executor.cc
+  service/run_executor.cc
+  service/slurm_executor.cc
+  service/command.cc
   service/log.cc
   service/metrics.cc
   service/simulation_service.cc

@@ -36,3 +36,12 @@ set_tests_properties(DebianPackageInstallsAndRuns PROPERTIES RUN_SERIAL TRUE TIM
 add_test(NAME SlurmDevClusterRunsJobs
   COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/slurm/dev_cluster_test.sh ${PROJECT_SOURCE_DIR})
 set_tests_properties(SlurmDevClusterRunsJobs PROPERTIES TIMEOUT 300)
+
+# granqd --executor slurm on that cluster, through real processes: a run and a study (a job
+# array) with outputs equal to the local executor's, granq cancel, scancel from outside, the
+# engine killed (resubmitted from its checkpoint), granqd killed and restarted (reattached, no
+# job submitted twice). Needs root.
+add_test(NAME SlurmExecutorEndToEnd
+  COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/slurm/slurm_executor_test.sh ${PROJECT_SOURCE_DIR}
+          ${PROJECT_BINARY_DIR}/bin)
+set_tests_properties(SlurmExecutorEndToEnd PROPERTIES TIMEOUT 900 RUN_SERIAL TRUE)

@@ -15,7 +15,9 @@
 #include <chrono>
 #include <cstdio>
 #include <cstdlib>
+#include <filesystem>
 #include <optional>
+#include <sstream>
 #include <string>
 #include <thread>
 #include <variant>
@@ -28,8 +30,11 @@
 #include "service/job_manager.h"
 #include "service/log.h"
 #include "service/simulation_service.h"
+#include "service/slurm_executor.h"
 
 namespace {
+
+namespace fs = std::filesystem;
 
 // The footer of `granqd --help`.
 constexpr char kFooter[] =
@@ -46,6 +51,9 @@ struct Options {
   std::string data_dir = "granq-data";
   int workers = 0;
   std::string http;  // HOST:PORT, empty = off
+  std::string executor = "local";
+  std::string shared_dir, slurm_partition, slurm_account, slurm_extra, slurm_worker;
+  int max_requeue = 3;
 };
 
 bool IsLoopback(const std::string& address) {
@@ -104,9 +112,34 @@ std::variant<Options, int> Parse(int argc, char** argv) {
   app.add_option("--data-dir", o.data_dir, "the SQLite job store and the run files")
       ->capture_default_str()
       ->type_name("DIR");
-  app.add_option("--workers", o.workers, "runs simulated at once, one core each (default: cores)")
+  app.add_option("--workers", o.workers,
+                 "the local executor's core budget: runs are packed by resources.cores "
+                 "(default: cores)")
       ->check(CLI::Range(1, 1024))
       ->type_name("K");
+  app.add_option("--executor", o.executor,
+                 "where runs execute: local (threads of granqd) or slurm (batch jobs; "
+                 "docs/slurm.md)")
+      ->check(CLI::IsMember({"local", "slurm"}))
+      ->capture_default_str();
+  app.add_option("--shared-dir", o.shared_dir,
+                 "slurm: a directory at the same path on this host and the compute nodes, "
+                 "where jobs write their journals (required with --executor slurm)")
+      ->type_name("DIR");
+  app.add_option("--slurm-partition", o.slurm_partition, "slurm: sbatch --partition")
+      ->type_name("NAME");
+  app.add_option("--slurm-account", o.slurm_account, "slurm: sbatch --account")->type_name("NAME");
+  app.add_option("--slurm-extra", o.slurm_extra,
+                 "slurm: more sbatch arguments, separated by spaces (no shell: no quoting)")
+      ->type_name("ARGS");
+  app.add_option("--slurm-worker", o.slurm_worker,
+                 "slurm: granq-sim as the compute nodes see it (default: the one beside granqd)")
+      ->type_name("PATH");
+  app.add_option("--max-requeue", o.max_requeue,
+                 "slurm: resubmissions of a failed job (from its last checkpoint) before the run "
+                 "fails")
+      ->check(CLI::Range(0, 100))
+      ->capture_default_str();
   app.add_option("--tokens", o.tokens,
                  "bearer tokens, a 'USER ROLE SHA256HEX' line each (re-read on SIGHUP); "
                  "without it every call is the one local user")
@@ -204,6 +237,18 @@ std::variant<Options, int> Parse(int argc, char** argv) {
     return 2;
   }
   if (o.workers == 0) o.workers = std::max(1u, std::thread::hardware_concurrency());
+  if (o.executor == "slurm" && o.shared_dir.empty()) {
+    std::fprintf(stderr,
+                 "granqd: --executor slurm needs --shared-dir DIR, a directory that the compute "
+                 "nodes see at the same path\n");
+    return 2;
+  }
+  if (o.executor != "slurm" &&
+      (!o.shared_dir.empty() || !o.slurm_partition.empty() || !o.slurm_account.empty() ||
+       !o.slurm_extra.empty() || !o.slurm_worker.empty())) {
+    std::fprintf(stderr, "granqd: --shared-dir and --slurm-* options need --executor slurm\n");
+    return 2;
+  }
   return o;
 }
 
@@ -234,6 +279,22 @@ int main(int argc, char** argv) {
     manager_options.max_streams_per_user = static_cast<int>(options->max_streams_per_user);
     manager_options.max_streams = static_cast<int>(options->max_streams);
     manager_options.min_free_bytes = options->min_free_mb * 1'000'000;
+    if (options->executor == "slurm") {
+      granq::server::SlurmOptions slurm;
+      slurm.shared_dir = fs::absolute(options->shared_dir);
+      slurm.partition = options->slurm_partition;
+      slurm.account = options->slurm_account;
+      std::istringstream words(options->slurm_extra);
+      for (std::string word; words >> word;) slurm.extra.push_back(word);
+      slurm.max_requeue = options->max_requeue;
+      slurm.worker = options->slurm_worker.empty()
+                         ? fs::read_symlink("/proc/self/exe").parent_path() / "granq-sim"
+                         : fs::path(options->slurm_worker);
+      granq::server::SlurmExecutor(slurm).CheckCluster();  // fails fast, with the reason
+      manager_options.executor = [slurm] {
+        return std::make_unique<granq::server::SlurmExecutor>(slurm);
+      };
+    }
     granq::server::JobManager manager(manager_options);
     std::unique_ptr<granq::server::Authenticator> authenticator =
         options->tokens.empty() ? std::make_unique<granq::server::Authenticator>()
@@ -291,9 +352,12 @@ int main(int argc, char** argv) {
       return 1;
     }
     manager.Start();
-    granq::server::Log(granq::server::LogLevel::kInfo,
-                       "serving on %s (data dir %s, %d workers, granq %s)", options->listen.c_str(),
-                       options->data_dir.c_str(), options->workers, GRANQ_VERSION);
+    granq::server::Log(
+        granq::server::LogLevel::kInfo, "serving on %s (data dir %s, %s executor%s, granq %s)",
+        options->listen.c_str(), options->data_dir.c_str(), options->executor.c_str(),
+        options->executor == "local" ? (", " + std::to_string(options->workers) + " cores").c_str()
+                                     : (", shared dir " + options->shared_dir).c_str(),
+        GRANQ_VERSION);
     if (http) {
       http->Start();
       granq::server::Log(granq::server::LogLevel::kInfo,

@@ -23,8 +23,20 @@ bool FairQueue::PushFront(const std::string& owner, const std::string& run_id) {
 
 std::optional<std::string> FairQueue::Pop(const std::function<bool(const std::string&)>& may_start,
                                           std::string* owner_out) {
+  return Pop(
+      [&may_start](const std::string& owner, const std::string&) {
+        return may_start(owner) ? Admit::kStart : Admit::kPass;
+      },
+      owner_out);
+}
+
+std::optional<std::string> FairQueue::Pop(
+    const std::function<Admit(const std::string&, const std::string&)>& admit,
+    std::string* owner_out) {
   for (auto turn = turns_.begin(); turn != turns_.end(); ++turn) {
-    if (!may_start(*turn)) continue;
+    const Admit verdict = admit(*turn, by_owner_[*turn].front());
+    if (verdict == Admit::kWait) return std::nullopt;
+    if (verdict == Admit::kPass) continue;
     const std::string owner = *turn;
     if (owner_out != nullptr) *owner_out = owner;
     turns_.erase(turn);

@@ -26,6 +26,17 @@ class FairQueue {
   // to the back of the turn order, and into *owner if given. nullopt if no one may start.
   std::optional<std::string> Pop(const std::function<bool(const std::string&)>& may_start,
                                  std::string* owner = nullptr);
+  // What a pop may do with the first run of the user in turn.
+  enum class Admit {
+    kStart,  // take it
+    kPass,   // the user may not start now (a quota): ask the next user
+    kWait,   // it does not fit yet (cores): nobody starts before it, so it cannot starve
+  };
+  // The first run of the first user in turn for whom `admit(owner, run)` is kStart, stopping
+  // at the first kWait.
+  std::optional<std::string> Pop(
+      const std::function<Admit(const std::string& owner, const std::string& run_id)>& admit,
+      std::string* owner = nullptr);
   // Takes a queued run out (cancelled); false if it was not queued.
   bool Remove(const std::string& owner, const std::string& run_id);
   size_t Count(const std::string& owner) const;

@@ -55,20 +55,4 @@ Status ResolveFromRun(const JobManager& manager, granq::v1::RunSpec* spec, std::
   return Status::Ok();
 }
 
-void FillInitialState(const granq::Snapshot& snapshot, granq::SimulationConfig* config) {
-  const Eigen::Index n = snapshot.position.rows();
-  config->initial_positions.resize(3 * n);
-  config->initial_velocities.resize(3 * n);
-  if (config->rotation()) config->initial_angular_velocities.resize(3 * n);
-  for (Eigen::Index i = 0; i < n; ++i) {
-    for (int k = 0; k < 3; ++k) {
-      config->initial_positions[3 * i + k] = snapshot.position(i, k);
-      config->initial_velocities[3 * i + k] = snapshot.velocity(i, k);
-      if (config->rotation()) {
-        config->initial_angular_velocities[3 * i + k] = snapshot.angular_velocity(i, k);
-      }
-    }
-  }
-}
-
 }  // namespace granq::server

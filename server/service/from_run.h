@@ -17,7 +17,4 @@ namespace granq::server {
 // extended XYZ, which becomes the continued run's initial state.
 Status ResolveFromRun(const JobManager& manager, granq::v1::RunSpec* spec, std::string* xyz);
 
-// The initial positions, velocities (and spins, for rough spheres) of a snapshot.
-void FillInitialState(const granq::Snapshot& snapshot, granq::SimulationConfig* config);
-
 }  // namespace granq::server

@@ -17,9 +17,11 @@
 #include "granq/simulation.h"
 #include "report/study_results.h"
 #include "service/from_run.h"
+#include "service/local_executor.h"
 #include "service/log.h"
 #include "spec/convert.h"
 #include "spec/proto_convert.h"
+#include "spec/resources.h"
 #include "spec/study.h"
 #include "spec/validate.h"
 #include "wire/records.h"
@@ -32,12 +34,7 @@ using google::protobuf::util::TimeUtil;
 using granq::v1::Run;
 using granq::v1::RunState;
 
-// Wall-clock time to the nanosecond (protobuf's GetCurrentTime has whole seconds here).
-google::protobuf::Timestamp Now() {
-  return TimeUtil::NanosecondsToTimestamp(std::chrono::duration_cast<std::chrono::nanoseconds>(
-                                              std::chrono::system_clock::now().time_since_epoch())
-                                              .count());
-}
+google::protobuf::Timestamp Now() { return WallClockNow(); }
 
 bool Terminal(RunState state) {
   return state == granq::v1::SUCCEEDED || state == granq::v1::FAILED ||
@@ -57,6 +54,27 @@ std::string NewId(char kind = 'r') {
 
 std::string NewRunId() { return NewId('r'); }
 
+// A run's cores (resources.cores, filled at submit; 1 for runs stored before resources).
+int RunCores(const granq::v1::RunSpec& spec) {
+  return spec.resources().has_cores() ? std::max(1, spec.resources().cores()) : 1;
+}
+
+// Fills the unset resources of a run with their estimates (spec/resources.h), its cores at most
+// what the executor gives one run; a run asking for more cores than that is refused.
+Status AdmitResources(granq::v1::RunSpec* spec, const RunExecutor& executor,
+                      const std::string& where) {
+  const int max_cores = executor.max_cores();
+  if (max_cores > 0 && spec->resources().has_cores() && spec->resources().cores() > max_cores) {
+    return Status{StatusCode::kResourceExhausted,
+                  where + "resources.cores = " + std::to_string(spec->resources().cores()) +
+                      ": a run on this node may use at most " + std::to_string(max_cores) +
+                      " cores (its core budget, granqd --workers, with the " + executor.name() +
+                      " executor)"};
+  }
+  granq::spec::FillResources(spec, max_cores);
+  return Status{};
+}
+
 Status NotFound(const std::string& run_id) {
   return {StatusCode::kNotFound, "no run with id '" + run_id + "'"};
 }
@@ -70,24 +88,7 @@ bool ValidRequestId(const std::string& id) {
   return true;
 }
 
-// What a run error says to its owner: a store error without its SQL.
-std::string RunError(const std::exception& e) {
-  if (const auto* store = dynamic_cast<const StoreError*>(&e); store && store->sqlite_code() != 0) {
-    return "job database error: " + store->reason();
-  }
-  return e.what();
-}
-
-const char* MethodName(granq::v1::CoulombMethod method) {
-  switch (method) {
-    case granq::v1::EWALD:
-      return "EWALD";
-    case granq::v1::PPPM:
-      return "PPPM";
-    default:
-      return "MINIMUM_IMAGE";
-  }
-}
+std::string RunError(const std::exception& e) { return RunErrorMessage(e); }
 
 }  // namespace
 
@@ -117,6 +118,8 @@ JobManager::JobManager(ManagerOptions options)
           "(left by a crash): %s",
           removed.size(), list.c_str());
     }
+    executor_ =
+        options_.executor ? options_.executor() : std::make_unique<LocalExecutor>(options_.workers);
     Recover();
   } catch (const std::exception& e) {
     if (auto reason = StorageFailure(e)) throw std::runtime_error("cannot start: " + *reason);
@@ -156,7 +159,8 @@ std::optional<std::string> JobManager::StorageFailure(const std::exception& e) c
   return what + "; " + DescribeFreeSpace(options_.data_dir);
 }
 
-RetryPolicy JobManager::PolicyFor(const std::string& run_id, Active& active) {
+RetryPolicy JobManager::PolicyFor(ActiveRun& active) {
+  const std::string run_id = active.id;
   RetryPolicy policy;
   policy.classify = [this](const std::exception& e) { return StorageFailure(e); };
   policy.on_pause = [this, run_id](const std::string& reason) {
@@ -180,35 +184,72 @@ RetryPolicy JobManager::PolicyFor(const std::string& run_id, Active& active) {
 }
 
 void JobManager::Recover() {
-  // Runs a crash left RUNNING resume first (from their checkpoint, in Execute), then the queue,
-  // each in submission order, each once.
+  // Runs a crash left RUNNING resume first (from their checkpoint), then the queue, each in
+  // submission order, each once; runs the executor still executes elsewhere (Slurm jobs) are
+  // handed back to it at Start.
+  const auto executing = executor_->Attach(*this);
+  const std::set<std::string> elsewhere(executing.begin(), executing.end());
   const auto interrupted = store_->RunsInState(granq::v1::RUNNING);
   const auto queued = store_->RunsInState(granq::v1::QUEUED);
+  std::lock_guard lock(mutex_);
+  const auto cores_of = [this](const Run& run) {
+    const auto spec = store_->GetRunSpec(run.id());
+    return spec ? RunCores(*spec) : 1;
+  };
+  size_t reattached = 0;
+  for (const auto* runs : {&interrupted, &queued}) {
+    for (const auto& run : *runs) {
+      if (!elsewhere.count(run.id())) continue;
+      auto active = std::make_shared<ActiveRun>();
+      active->id = run.id();
+      active->owner = run.owner();
+      active->cores = cores_of(run);
+      ++running_per_user_[active->owner];
+      cores_in_use_ += active->cores;
+      active_[run.id()] = active;
+      ++reattached;
+    }
+  }
   for (auto run : interrupted) {
+    if (elsewhere.count(run.id())) continue;
     run.clear_spec();
     run.set_state(granq::v1::QUEUED);
     run.add_warnings(
         "granqd restarted while this run was running; resumed from its last "
         "checkpoint");
     store_->UpdateRun(run);
-    queue_.Push(run.owner(), run.id());
+    Enqueue(run.owner(), run.id(), cores_of(run), false);
     Log(LogLevel::kInfo, "run %s (owner %s) was running when granqd stopped: queued to resume",
         run.id().c_str(), run.owner().c_str());
   }
-  for (const auto& run : queued) queue_.Push(run.owner(), run.id());
+  for (const auto& run : queued) {
+    if (!elsewhere.count(run.id())) Enqueue(run.owner(), run.id(), cores_of(run), false);
+  }
   if (!interrupted.empty() || !queued.empty()) {
-    Log(LogLevel::kInfo, "recovered %zu interrupted and %zu queued run(s)", interrupted.size(),
-        queued.size());
+    Log(LogLevel::kInfo,
+        "recovered %zu interrupted and %zu queued run(s), %zu still with the %s executor",
+        interrupted.size(), queued.size(), reattached, executor_->name());
+  }
+}
+
+void JobManager::Enqueue(const std::string& owner, const std::string& run_id, int cores,
+                         bool front) {
+  if (front ? queue_.PushFront(owner, run_id) : queue_.Push(owner, run_id)) {
+    queued_cores_[run_id] = std::max(1, cores);
   }
 }
 
 void JobManager::Start() {
-  std::lock_guard lock(mutex_);
-  if (started_) return;
-  started_ = true;
-  stopping_ = false;
-  for (int w = 0; w < std::max(1, options_.workers); ++w)
-    workers_.emplace_back([this] { WorkerLoop(); });
+  std::vector<std::shared_ptr<ActiveRun>> reattach;
+  {
+    std::lock_guard lock(mutex_);
+    if (started_) return;
+    started_ = true;
+    stopping_ = false;
+    for (const auto& [id, active] : active_) reattach.push_back(active);
+  }
+  if (!reattach.empty()) executor_->Launch(reattach);
+  dispatcher_ = std::thread([this] { DispatchLoop(); });
 }
 
 void JobManager::Shutdown() {
@@ -216,14 +257,10 @@ void JobManager::Shutdown() {
     std::lock_guard lock(mutex_);
     if (!started_) return;
     stopping_ = true;
-    for (auto& [id, active] : active_) {
-      active->control.suspend = true;
-      active->abandon_writes = true;  // a paused run must not hold up the shutdown
-    }
   }
   queue_changed_.notify_all();
-  for (auto& w : workers_) w.join();
-  workers_.clear();
+  dispatcher_.join();
+  executor_->Shutdown();  // releases every launched run
   std::lock_guard lock(mutex_);
   started_ = false;
 }
@@ -350,6 +387,7 @@ Result<Run> JobManager::Submit(const granq::v1::RunSpec& submitted, const std::s
     if (basic.has_initial()) SwapInlineArrays(basic.mutable_initial(), &arrays);
     spec = granq::spec::ApplyDefaults(basic);
   }
+  if (Status s = AdmitResources(&spec, *executor_, ""); !s.ok()) return s;
   // Continuing another run: its snapshot becomes this run's initial state, kept as a file of
   // this run (the stored spec keeps the fromRun reference, not 10^6 positions).
   std::string initial_xyz;
@@ -374,6 +412,7 @@ Result<Run> JobManager::Submit(const granq::v1::RunSpec& submitted, const std::s
   const std::string name = spec.name();
   const int64_t particles = spec.particles();
   const auto method = spec.coulomb().method();
+  const int cores = RunCores(spec);
   run.mutable_spec()->Swap(&spec);
   // The initial file goes first, so that the run never exists without it; a crash before the
   // insert leaves a file the next start removes.
@@ -427,12 +466,12 @@ Result<Run> JobManager::Submit(const granq::v1::RunSpec& submitted, const std::s
   }
   {
     std::lock_guard lock(mutex_);
-    queue_.Push(owner, run_id);
+    Enqueue(owner, run_id, cores, false);
     reservation.Release(true);
   }
   queue_changed_.notify_one();
   Log(LogLevel::kInfo, "run %s submitted by %s: \"%s\", N = %lld, %s%s", run_id.c_str(),
-      owner.c_str(), name.c_str(), static_cast<long long>(particles), MethodName(method),
+      owner.c_str(), name.c_str(), static_cast<long long>(particles), CoulombMethodName(method),
       request_id.empty() ? "" : (", request " + request_id).c_str());
   return reply;
 }
@@ -499,9 +538,12 @@ Result<Run> JobManager::Cancel(const std::string& run_id, const std::string& by)
         "run " + run_id + " has already ended (" + granq::v1::RunState_Name(run->state()) + ")"};
   }
   if (auto it = active_.find(run_id); it != active_.end()) {
-    it->second->cancelled_by = by;
-    it->second->control.cancel = true;  // the worker ends it within one step
-    Log(LogLevel::kInfo, "run %s: cancel requested by %s (running)", run_id.c_str(), by.c_str());
+    const std::shared_ptr<ActiveRun> active = it->second;
+    active->cancelled_by = by;
+    lock.unlock();
+    executor_->Cancel(*active);  // the run ends CANCELLED soon (locally within one step)
+    Log(LogLevel::kInfo, "run %s: cancel requested by %s (with the %s executor)", run_id.c_str(),
+        by.c_str(), executor_->name());
     return *run;
   }
   // Recorded first: a store that cannot write leaves the run queued, in its place.
@@ -517,6 +559,7 @@ Result<Run> JobManager::Cancel(const std::string& run_id, const std::string& by)
     throw;
   }
   queue_.Remove(run->owner(), run_id);
+  queued_cores_.erase(run_id);
   starts_blocked_ = false;  // that write succeeded
   lock.unlock();
   hub_.Close(run_id);
@@ -654,74 +697,93 @@ NodeState JobManager::Node() const {
   return node;
 }
 
-void JobManager::WorkerLoop() {
-  while (true) {
-    std::string run_id;
-    std::shared_ptr<Active> active;
-    {
-      std::unique_lock lock(mutex_);
-      const auto may_start = [this](const std::string& owner) {
-        return options_.max_running_per_user <= 0 ||
-               running_per_user_[owner] < options_.max_running_per_user;
-      };
-      std::optional<std::string> next;
-      std::string owner;
-      while (!stopping_) {
-        const auto now = std::chrono::steady_clock::now();
-        if (now < starts_blocked_until_) {
-          queue_changed_.wait_until(lock, starts_blocked_until_);
-          continue;
-        }
-        if ((next = queue_.Pop(may_start, &owner))) break;
-        queue_changed_.wait(lock);
-      }
-      if (stopping_) return;
-      run_id = *next;
-      active = std::make_shared<Active>();
-      // Counted at once, under the lock that popped it: the running limit holds exactly.
+void JobManager::DispatchLoop() {
+  std::unique_lock lock(mutex_);
+  const int budget = executor_->core_budget();
+  const auto admit = [this, budget](const std::string& owner, const std::string& run_id) {
+    if (options_.max_running_per_user > 0 &&
+        running_per_user_[owner] >= options_.max_running_per_user) {
+      return FairQueue::Admit::kPass;
+    }
+    const auto it = queued_cores_.find(run_id);
+    const int cores = it == queued_cores_.end() ? 1 : it->second;
+    // The run first in turn waits for its cores: later runs do not overtake it, so a large run
+    // starts once enough small ones have ended.
+    if (budget > 0 && cores_in_use_ > 0 && cores_in_use_ + cores > budget) {
+      return FairQueue::Admit::kWait;
+    }
+    return FairQueue::Admit::kStart;
+  };
+  while (!stopping_) {
+    const auto now = std::chrono::steady_clock::now();
+    if (now < starts_blocked_until_) {
+      queue_changed_.wait_until(lock, starts_blocked_until_);
+      continue;
+    }
+    std::vector<std::shared_ptr<ActiveRun>> launch;
+    std::string owner;
+    while (auto next = queue_.Pop(admit, &owner)) {
+      auto active = std::make_shared<ActiveRun>();
+      active->id = *next;
       active->owner = owner;
+      const auto it = queued_cores_.find(*next);
+      active->cores = it == queued_cores_.end() ? 1 : it->second;
+      if (it != queued_cores_.end()) queued_cores_.erase(it);
+      // Counted at once, under the lock that popped it: the limits hold exactly.
       ++running_per_user_[owner];
+      cores_in_use_ += active->cores;
       // A cancel that came while the run could not start, which it does now only to end.
-      if (auto it = cancel_on_start_.find(run_id); it != cancel_on_start_.end()) {
-        active->cancelled_by = it->second;
+      if (auto c = cancel_on_start_.find(*next); c != cancel_on_start_.end()) {
+        active->cancelled_by = c->second;
         active->control.cancel = true;
-        cancel_on_start_.erase(it);
+        cancel_on_start_.erase(c);
       }
-      active_[run_id] = active;
+      active_[*next] = active;
+      launch.push_back(std::move(active));
     }
-    Started started = Started::kRan;
-    try {
-      auto run = store_->GetRun(run_id);
-      if (run && run->state() == granq::v1::QUEUED) started = Execute(std::move(*run), *active);
-    } catch (const std::exception& e) {
-      if (auto reason = StorageFailure(e)) {
-        Log(LogLevel::kWarning, "run %s stays queued: %s", run_id.c_str(), reason->c_str());
-        started = Started::kRequeued;
-      } else {
-        // Not a storage failure and not the run's own failure (Execute records those): a bug.
-        Log(LogLevel::kError, "run %s: %s", run_id.c_str(), e.what());
-      }
-      hub_.Close(run_id);
+    if (launch.empty()) {
+      queue_changed_.wait(lock);
+      continue;
     }
-    {
-      std::lock_guard lock(mutex_);
-      if (--running_per_user_[active->owner] <= 0) running_per_user_.erase(active->owner);
-      active_.erase(run_id);
-      paused_.erase(run_id);
-      if (started == Started::kRequeued) {
-        // The store cannot write: the run waits in its place; starts pause for a second.
-        queue_.PushFront(active->owner, run_id);
-        starts_blocked_until_ = std::chrono::steady_clock::now() + std::chrono::seconds(1);
-        if (active->control.cancel) cancel_on_start_[run_id] = active->cancelled_by;
-      } else if (started == Started::kSuspended) {
-        // Checkpointed for a Shutdown: first of its owner's runs when this manager starts
-        // again (a new manager finds it QUEUED in the store).
-        queue_.PushFront(active->owner, run_id);
-      }
-    }
-    // A user below the running limit again may let a waiting run start.
-    queue_changed_.notify_all();
+    lock.unlock();
+    executor_->Launch(launch);
+    lock.lock();
   }
+}
+
+void JobManager::StartRecorded(const std::optional<std::string>& failure) {
+  std::lock_guard lock(mutex_);
+  if (!failure) {
+    starts_blocked_ = false;  // the store writes again
+    return;
+  }
+  if (!starts_blocked_) {
+    Log(LogLevel::kWarning, "runs stay queued until the store writes again: %s", failure->c_str());
+  }
+  starts_blocked_ = true;
+  blocked_reason_ = *failure;
+}
+
+void JobManager::Released(const std::shared_ptr<ActiveRun>& active, RunRelease how) {
+  {
+    std::lock_guard lock(mutex_);
+    if (--running_per_user_[active->owner] <= 0) running_per_user_.erase(active->owner);
+    cores_in_use_ -= active->cores;
+    active_.erase(active->id);
+    paused_.erase(active->id);
+    if (how == RunRelease::kRequeued) {
+      // The store cannot write: the run waits in its place; starts pause for a second.
+      Enqueue(active->owner, active->id, active->cores, true);
+      starts_blocked_until_ = std::chrono::steady_clock::now() + std::chrono::seconds(1);
+      if (active->control.cancel) cancel_on_start_[active->id] = active->cancelled_by;
+    } else if (how == RunRelease::kSuspended) {
+      // Checkpointed for a Shutdown: first of its owner's runs when this manager starts
+      // again (a new manager finds it QUEUED in the store).
+      Enqueue(active->owner, active->id, active->cores, true);
+    }
+  }
+  // A user below the running limit, or cores freed, may let a waiting run start.
+  queue_changed_.notify_all();
 }
 
 void JobManager::Finish(Run& run, RunState state, const std::string& error,
@@ -754,133 +816,6 @@ void JobManager::Finish(Run& run, RunState state, const std::string& error,
       granq::v1::RunState_Name(state).c_str(), static_cast<long long>(run.step()), run.time(),
       static_cast<long long>(run.telemetry_samples()), error.empty() ? "" : ": ",
       error.empty() ? (by.empty() ? "" : (" (cancelled by " + by + ")").c_str()) : error.c_str());
-}
-
-JobManager::Started JobManager::Execute(Run run, Active& active) {
-  run.clear_spec();  // the spec is read once, in full, below; progress copies stay small
-  run.set_state(granq::v1::RUNNING);
-  if (!run.has_start_time()) *run.mutable_start_time() = Now();
-  // The start is recorded first: a store that cannot write leaves the run queued.
-  try {
-    store_->UpdateRun(run);
-  } catch (const std::exception& e) {
-    auto reason = StorageFailure(e);
-    if (!reason) throw;
-    Log(LogLevel::kDebug, "run %s stays queued: %s", run.id().c_str(), reason->c_str());
-    std::lock_guard lock(mutex_);
-    if (!starts_blocked_) {
-      Log(LogLevel::kWarning, "runs stay queued until the store writes again: %s", reason->c_str());
-    }
-    starts_blocked_ = true;
-    blocked_reason_ = *reason;
-    return Started::kRequeued;
-  }
-  {
-    std::lock_guard lock(mutex_);
-    starts_blocked_ = false;  // the store writes again
-  }
-  const RetryPolicy policy = PolicyFor(run.id(), active);
-  struct CloseHub {  // however Execute ends, followers learn that this worker is done
-    TelemetryHub& hub;
-    const std::string id;
-    ~CloseHub() { hub.Close(id); }
-  } close_hub{hub_, run.id()};
-  try {
-    const auto spec = store_->GetRunSpec(run.id());
-    if (!spec) throw StoreError("the spec of run " + run.id() + " is missing");
-    granq::SimulationConfig config = granq::spec::ToSimulationConfig(*spec);
-    config.threads = 1;  // one core per run; the pool size is the core budget
-    std::unique_ptr<granq::Simulation> sim;
-    if (auto checkpoint = store_->LatestArtifact(run.id(), "checkpoint")) {
-      std::string bytes;
-      try {
-        bytes = granq::ReadFile(options_.data_dir / checkpoint->path);
-      } catch (const granq::IoError& e) {
-        if (StorageFailure(e)) throw;  // an I/O error: the run waits, below
-        Finish(run, granq::v1::FAILED, std::string("checkpoint unreadable: ") + e.what(), policy);
-        return Started::kRan;
-      }
-      if (Sha256Hex(bytes) != checkpoint->sha256) {
-        Finish(run, granq::v1::FAILED,
-               "checkpoint damaged (SHA-256 mismatch); the run was not restarted", policy);
-        return Started::kRan;
-      }
-      sim = std::make_unique<granq::Simulation>(config, bytes);
-      Log(LogLevel::kInfo, "run %s (owner %s) resumed from its checkpoint at step %lld",
-          run.id().c_str(), run.owner().c_str(), static_cast<long long>(checkpoint->step));
-    } else {
-      if (spec->initial().has_from_run()) {
-        const auto initial = store_->LatestArtifact(run.id(), "initial");
-        std::string xyz;
-        if (initial) xyz = granq::ReadFile(options_.data_dir / initial->path);
-        if (!initial || Sha256Hex(xyz) != initial->sha256) {
-          Finish(run, granq::v1::FAILED,
-                 "the initial state taken from initial.fromRun is missing or damaged", policy);
-          return Started::kRan;
-        }
-        FillInitialState(granq::FromExtendedXyz(xyz), &config);
-      }
-      sim = std::make_unique<granq::Simulation>(config);
-      Log(LogLevel::kInfo, "run %s (owner %s) started: N = %lld, %s", run.id().c_str(),
-          run.owner().c_str(), static_cast<long long>(config.particles),
-          MethodName(spec->coulomb().method()));
-    }
-    *run.mutable_coulomb() = granq::spec::ToProto(sim->coulomb_parameters());
-    RunWithRetry([&] { store_->UpdateRun(run); }, policy);
-    const fs::path run_dir = RunDir(run.id());
-    RunWithRetry([&] { fs::create_directories(run_dir); }, policy);
-    hub_.Open(run.id(), sim->next_seq());
-    RunOutcome outcome;
-    {
-      StoreSink sink(*store_, hub_, run, config, options_.data_dir, run_dir, active.control,
-                     active.rates, options_.checkpoint_interval, policy);
-      outcome = granq::DriveRun(*sim, sink, &active.control);
-      sink.Flush();
-    }
-    switch (outcome) {
-      case granq::RunOutcome::kCompleted:
-        run.set_progress(1.0);
-        Finish(run, granq::v1::SUCCEEDED, "", policy);
-        break;
-      case granq::RunOutcome::kCancelled:
-        Finish(run, granq::v1::CANCELLED, "", policy);
-        break;
-      case granq::RunOutcome::kSuspended:
-        // Shutdown: resumes from the checkpoint just written when granqd starts again.
-        run.set_state(granq::v1::QUEUED);
-        RunWithRetry([&] { store_->UpdateRun(run); }, policy);
-        Log(LogLevel::kInfo,
-            "run %s checkpointed at step %lld for the shutdown; it resumes at "
-            "the next start",
-            run.id().c_str(), static_cast<long long>(run.step()));
-        return Started::kSuspended;
-    }
-  } catch (const WritesAbandoned& e) {
-    // Shutting down while writes fail: the store keeps a consistent prefix of the run (state
-    // RUNNING), which the next start resumes from its last recorded checkpoint.
-    Log(LogLevel::kWarning, "run %s left to resume at the next start: %s", run.id().c_str(),
-        e.what());
-  } catch (const granq::CheckpointError& e) {
-    Finish(run, granq::v1::FAILED, std::string("cannot resume from checkpoint: ") + e.what(),
-           policy);
-  } catch (const std::exception& e) {
-    if (auto reason = StorageFailure(e)) {
-      // A read failed for a storage reason before the run got going (its spec, checkpoint or
-      // outputs): the run goes back to the queue, in its place, once that can be recorded.
-      Log(LogLevel::kWarning, "run %s goes back to the queue: %s", run.id().c_str(),
-          reason->c_str());
-      run.set_state(granq::v1::QUEUED);
-      try {
-        RunWithRetry([&] { store_->UpdateRun(run); }, policy);
-      } catch (const WritesAbandoned&) {
-        return Started::kRan;  // shutting down: RUNNING in the store, resumed at the next start
-      }
-      return Started::kRequeued;
-    }
-    Log(LogLevel::kError, "run %s failed: %s", run.id().c_str(), e.what());
-    Finish(run, granq::v1::FAILED, RunError(e), policy);
-  }
-  return Started::kRan;
 }
 
 // ---- Studies (docs/studies.md) ----
@@ -1043,11 +978,23 @@ Result<granq::v1::Study> JobManager::SubmitStudy(
       c->set_field(field);
       c->set_value(value);
     }
+    granq::v1::Resources point_resources;  // replicas differ in their seeds only
     for (int k = 0; k < replicas; ++k) {
       granq::v1::RunSpec basic = granq::spec::ReplicaSpec(point, k);
       granq::v1::InitialState arrays;
       if (basic.has_initial()) SwapInlineArrays(basic.mutable_initial(), &arrays);
       granq::v1::RunSpec spec = granq::spec::ApplyDefaults(basic);
+      if (k == 0) {
+        if (Status s =
+                AdmitResources(&spec, *executor_, "point " + std::to_string(point.index) + ": ");
+            !s.ok()) {
+          remove_written();
+          return s;
+        }
+        point_resources = spec.resources();
+      } else {
+        *spec.mutable_resources() = point_resources;
+      }
       Run run;
       run.set_id(NewRunId());
       std::string initial_xyz;
@@ -1088,10 +1035,10 @@ Result<granq::v1::Study> JobManager::SubmitStudy(
       runs.push_back(std::move(run));
     }
   }
-  expansion.points.clear();  // every spec is in its runs now
-  std::vector<std::string> run_ids;
+  expansion.points.clear();                          // every spec is in its runs now
+  std::vector<std::pair<std::string, int>> run_ids;  // and their cores
   run_ids.reserve(runs.size());
-  for (const auto& run : runs) run_ids.push_back(run.id());
+  for (const auto& run : runs) run_ids.emplace_back(run.id(), RunCores(run.spec()));
   InsertOutcome outcome;
   try {
     outcome = store_->InsertStudy(study, std::move(runs), key ? &*key : nullptr, initials);
@@ -1110,7 +1057,7 @@ Result<granq::v1::Study> JobManager::SubmitStudy(
   }
   {
     std::lock_guard lock(mutex_);
-    for (const auto& id : run_ids) queue_.Push(owner, id);
+    for (const auto& [id, cores] : run_ids) Enqueue(owner, id, cores, false);
     reservation.Release(true);
   }
   queue_changed_.notify_all();

@@ -34,6 +34,7 @@
 #include "service/data_dir.h"
 #include "service/fair_queue.h"
 #include "service/metrics.h"
+#include "service/run_executor.h"
 #include "service/status.h"
 #include "service/store_sink.h"
 #include "service/store_writer.h"
@@ -45,7 +46,11 @@ namespace granq::server {
 
 struct ManagerOptions {
   std::filesystem::path data_dir = "granq-data";
+  // The local executor's core budget (runs are packed by resources.cores), when `executor` is
+  // not given.
   int workers = 2;
+  // Where runs execute (docs/service.md, Executors); null: a LocalExecutor(workers).
+  std::function<std::unique_ptr<RunExecutor>()> executor;
   // Checkpoint a running run at least this often (besides output.checkpointEvery).
   std::chrono::seconds checkpoint_interval{60};
   // Per-user quotas (RESOURCE_EXHAUSTED names the limit); 0 = no limit.
@@ -68,7 +73,7 @@ struct TelemetryEnd {
   granq::v1::RunState state = granq::v1::RUN_STATE_UNSPECIFIED;
 };
 
-class JobManager {
+class JobManager final : private RunHost {
  public:
   // Locks the data dir, checks its free space against min_free_bytes, opens (or creates)
   // data_dir/granq.sqlite3, removes unrecorded run files and recovers interrupted runs. Throws
@@ -76,10 +81,12 @@ class JobManager {
   explicit JobManager(ManagerOptions options);
   ~JobManager();  // Shutdown()
 
-  // Starts the workers.
+  // Starts handing queued runs to the executor.
   void Start();
-  // Suspends running runs with a checkpoint, requeues them, and joins the workers. A run
-  // paused by failing writes is left as the store holds it, to resume at the next start.
+  // Stops handing out runs and shuts the executor down: local runs are suspended with a
+  // checkpoint and requeued (a run paused by failing writes is left as the store holds it, to
+  // resume at the next start); runs of a Slurm executor go on and are reattached at the next
+  // start.
   void Shutdown();
 
   // The run belongs to `owner`; a fromRun source must be readable by `may_read(source owner)`.
@@ -141,30 +148,31 @@ class JobManager {
   // /metrics.
   NodeState Node() const;
 
-  TelemetryHub& hub() { return hub_; }
+  TelemetryHub& hub() override { return hub_; }
   StreamSlots& streams() { return streams_; }
-  JobStore& store() { return *store_; }
-  const std::filesystem::path& data_dir() const { return options_.data_dir; }
+  JobStore& store() override { return *store_; }
+  const std::filesystem::path& data_dir() const override { return options_.data_dir; }
+  const RunExecutor& executor() const { return *executor_; }
 
  private:
-  struct Active {
-    RunControl control;
-    std::string owner;
-    std::string cancelled_by;  // under mutex_
-    RunRates rates;
-    std::atomic<bool> abandon_writes{false};  // shutting down: storage failures end the run
-  };
-  // kRequeued: back to the head of its owner's queue after a storage failure (starts pause a
-  // second); kSuspended: checkpointed for a Shutdown, first in its owner's queue at the next
-  // Start.
-  enum class Started { kRan, kRequeued, kSuspended };
+  // Queues what the store holds QUEUED or RUNNING, or hands it back to the executor that
+  // still executes it.
   void Recover();
-  void WorkerLoop();
-  Started Execute(granq::v1::Run run, Active& active);
-  // The retry policy of one run's writes: pauses are reported in Run.pause_reason.
-  RetryPolicy PolicyFor(const std::string& run_id, Active& active);
+  // Hands queued runs to the executor as their owners' turns come and their cores fit.
+  void DispatchLoop();
+  // RunHost.
+  std::filesystem::path RunDir(const std::string& run_id) const override;
+  std::chrono::seconds checkpoint_interval() const override { return options_.checkpoint_interval; }
+  RetryPolicy PolicyFor(ActiveRun& active) override;
   // Why `e` is a storage failure worth waiting out (with the data dir's free space), or nullopt.
-  std::optional<std::string> StorageFailure(const std::exception& e) const;
+  std::optional<std::string> StorageFailure(const std::exception& e) const override;
+  void StartRecorded(const std::optional<std::string>& failure) override;
+  void Released(const std::shared_ptr<ActiveRun>& active, RunRelease how) override;
+  // Records the run's final state, retrying storage failures.
+  void Finish(granq::v1::Run& run, granq::v1::RunState state, const std::string& error,
+              const RetryPolicy& policy) override;
+  // Queues a run (under mutex_), remembering its cores.
+  void Enqueue(const std::string& owner, const std::string& run_id, int cores, bool front);
   // Places in an owner's queue that a submit holds (in submitting_per_user_) from its quota
   // check until its runs are queued (Release under mutex_) or the submit fails (destructor).
   class QueuePlaces {
@@ -190,10 +198,6 @@ class JobManager {
   Result<std::optional<std::string>> EarlierSubmit(
       const SubmitKey& key, const char* what,
       const std::function<std::optional<InsertOutcome>()>& find) const;
-  // Records the run's final state, retrying storage failures.
-  void Finish(granq::v1::Run& run, granq::v1::RunState state, const std::string& error,
-              const RetryPolicy& policy);
-  std::filesystem::path RunDir(const std::string& run_id) const;
   // Computes a study point's results from its SUCCEEDED runs and stores them; returns them.
   granq::v1::StudyPointResults RefreshPointResults(const std::string& study_id,
                                                    const granq::v1::StudyPointStatus& point,
@@ -212,7 +216,9 @@ class JobManager {
   mutable std::mutex mutex_;
   std::condition_variable queue_changed_;
   FairQueue queue_;  // round-robin across users, submission order within a user
-  std::map<std::string, std::shared_ptr<Active>> active_;
+  std::map<std::string, int> queued_cores_;  // resources.cores of every run in queue_
+  int cores_in_use_ = 0;                     // of the runs in active_
+  std::map<std::string, std::shared_ptr<ActiveRun>> active_;
   std::map<std::string, int> running_per_user_;
   // Submits past the queue-quota check whose run is not in queue_ yet, per owner: they count
   // against max_queued_per_user, so concurrent submits cannot overrun it.
@@ -224,9 +230,11 @@ class JobManager {
   std::string blocked_reason_;
   // Runs whose cancel came while they could not start: cancelled at their next start.
   std::map<std::string, std::string> cancel_on_start_;  // run id -> by whom
-  std::vector<std::thread> workers_;
+  std::thread dispatcher_;
   bool stopping_ = false;
   bool started_ = false;
+  // Last: destroyed first, while what its threads use lives.
+  std::unique_ptr<RunExecutor> executor_;
 };
 
 }  // namespace granq::server

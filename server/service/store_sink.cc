@@ -59,25 +59,28 @@ void StoreSink::OnRadialDistribution(const granq::RadialDistributionFrame& frame
 }
 
 void StoreSink::OnSnapshot(const granq::Snapshot& snapshot) {
+  OnSnapshotFile(snapshot.step, snapshot.time, snapshot.position.rows(),
+                 granq::ToExtendedXyz(snapshot));
+}
+
+void StoreSink::OnSnapshotFile(int64_t step, double time, int64_t particles, std::string xyz) {
   int index = snapshots_;
-  if (auto it = snapshot_index_of_step_.find(snapshot.step); it != snapshot_index_of_step_.end()) {
+  if (auto it = snapshot_index_of_step_.find(step); it != snapshot_index_of_step_.end()) {
     index = it->second;  // recomputed after a resume
   } else {
-    snapshot_index_of_step_[snapshot.step] = index;
+    snapshot_index_of_step_[step] = index;
     ++snapshots_;
   }
   char name[48];
   std::snprintf(name, sizeof name, "snapshots/%06d.xyz", index);
-  std::string xyz = granq::ToExtendedXyz(snapshot);
-  const int64_t particles = snapshot.position.rows();
-  writer_.Post([this, name = std::string(name), xyz = std::move(xyz), index, particles,
-                step = snapshot.step, time = snapshot.time] {
-    fs::create_directories(run_dir_ / "snapshots");
-    granq::WriteFileAtomically(run_dir_ / name, xyz);
-    store_.PutArtifact({run_id_, "snapshot", index, step, time, particles,
-                        fs::relative(run_dir_ / name, data_dir_), static_cast<int64_t>(xyz.size()),
-                        Sha256Hex(xyz)});
-  });
+  writer_.Post(
+      [this, name = std::string(name), xyz = std::move(xyz), index, particles, step, time] {
+        fs::create_directories(run_dir_ / "snapshots");
+        granq::WriteFileAtomically(run_dir_ / name, xyz);
+        store_.PutArtifact({run_id_, "snapshot", index, step, time, particles,
+                            fs::relative(run_dir_ / name, data_dir_),
+                            static_cast<int64_t>(xyz.size()), Sha256Hex(xyz)});
+      });
 }
 
 void StoreSink::OnCheckpoint(int64_t step, const std::string& bytes) {

@@ -42,6 +42,8 @@ class StoreSink final : public granq::RunSink {
   void OnRadialDistribution(const granq::RadialDistributionFrame& frame) override;
 
   void OnSnapshot(const granq::Snapshot& snapshot) override;
+  // A snapshot already in extended XYZ (written by a batch job): stored as it is.
+  void OnSnapshotFile(int64_t step, double time, int64_t particles, std::string xyz);
 
   void OnCheckpoint(int64_t step, const std::string& bytes) override;
 

@@ -2,6 +2,7 @@
 //   granq-sim SPEC.json --out DIR [--threads K] [--quiet] [--forces FILE]
 //   granq-sim [SPEC.json] --resume DIR [--threads K] [--forces FILE]
 //   granq-sim --study STUDY.json --out DIR [--jobs K] [--threads K]  (docs/studies.md)
+//   granq-sim --worker DIR [--attempt K] [--threads K]  (a Slurm job for granqd; docs/slurm.md)
 // Writes DIR/spec.json (the spec with its defaults spelled out), DIR/telemetry.csv,
 // DIR/rdf.csv, DIR/snapshots/*.xyz, DIR/checkpoints/checkpoint.bin, DIR/warnings.log, and
 // prints a short telemetry table on stdout and progress on stderr. --forces FILE also writes
@@ -11,6 +12,12 @@
 // Exit codes: 0 done, 2 bad command line or spec, 1 runtime failure, 3 study done but its
 // report lacks figures (no gnuplot), 130 interrupted (a checkpoint was written; --resume, or
 // the same --study command, continues bit-identically).
+// --worker DIR runs DIR/spec.json (from DIR/resume.bin if present, from the state DIR/initial.xyz
+// for initial.fromRun) and writes the run journal DIR/attempt-K/ (proto/wire/journal.h) instead:
+// exit codes 0 completed or cancelled (SIGUSR1), 143 suspended (SIGTERM, SIGINT), 1 failed, 2
+// bad command line or spec; the journal's end record says which.
+// --kernels portable (every mode, passed on to --jobs workers) runs the force kernels of a CPU
+// without AVX-512 (granq/config.h, Kernels), e.g. to reproduce an AVX2 node's trajectory.
 #include <fcntl.h>
 #include <google/protobuf/util/json_util.h>
 #include <sys/prctl.h>
@@ -28,7 +35,9 @@
 #include <cstdlib>
 #include <cstring>
 #include <filesystem>
+#include <fstream>
 #include <map>
+#include <memory>
 #include <numbers>
 #include <optional>
 #include <sstream>
@@ -39,14 +48,17 @@
 #include "granq/cli/command_line.h"
 #include "granq/error.h"
 #include "granq/formats/csv.h"
+#include "granq/formats/extended_xyz.h"
 #include "granq/io/output_directory.h"
 #include "granq/run_driver.h"
 #include "granq/simulation.h"
 #include "report/study_report.h"
 #include "report/study_results.h"
 #include "spec/convert.h"
+#include "spec/proto_convert.h"
 #include "spec/study.h"
 #include "spec/validate.h"
+#include "wire/journal.h"
 #include "wire/spec_json.h"
 
 namespace {
@@ -59,9 +71,11 @@ constexpr char kFooter[] =
     "(docs/interfaces.md).\n"
     "SIGINT/SIGTERM write a checkpoint and stop; --resume DIR continues bit for bit.\n"
     "--study STUDY.json --out DIR [--jobs K]: every run of a study, then its report.\n"
+    "--worker DIR [--attempt K]: DIR/spec.json as a Slurm job of granqd, into the run journal\n"
+    "DIR/attempt-K/ (docs/slurm.md); SIGTERM/SIGINT suspend it (exit 143), SIGUSR1 cancels it.\n"
     "Exit codes: 0 done; 1 runtime failure; 2 bad command line or spec; 3 study done and its\n"
     "report written without (some of) its figures (gnuplot missing or failing; the CSV files\n"
-    "and report.html are complete); 130 interrupted.";
+    "and report.html are complete); 130 interrupted; 143 worker suspended.";
 
 granq::RunControl* g_control = nullptr;
 
@@ -75,9 +89,12 @@ struct Options {
   std::string forces_path;  // --forces: Coulomb forces before the first step
   bool resume = false;
   int threads = 0;
+  std::string kernels = "auto";  // --kernels: auto or portable (granq::Kernels)
   bool quiet = false;
   std::string study_path;  // --study: every run of a study, then its report
   int jobs = 1;            // --jobs: worker processes of a study
+  std::string worker_dir;  // --worker: a Slurm job's run, into the run journal
+  int attempt = 0;         // --attempt: DIR/attempt-K/ of --worker
 };
 
 // The options, or the exit code when granq-sim must not run (help, version, bad usage).
@@ -109,16 +126,40 @@ std::variant<Options, int> ParseArgs(int argc, char** argv) {
   auto* resume =
       app.add_option("--resume", resume_dir, "continue the run in DIR from its checkpoint")
           ->type_name("DIR");
-  app.add_option("--threads", o.threads, "OpenMP threads; results do not depend on them")
+  app.add_option("--threads", o.threads,
+                 "OpenMP threads; results do not depend on them (--worker: default "
+                 "$SLURM_CPUS_PER_TASK, else 1)")
       ->check(CLI::Range(1, 1024))
       ->type_name("K");
+  app.add_option("--kernels", o.kernels,
+                 "force kernels: auto (the fastest this CPU has) or portable (what a CPU "
+                 "without AVX-512 runs; checkpoints resume under either)")
+      ->check(CLI::IsMember({"auto", "portable"}))
+      ->capture_default_str();
   app.add_flag("--quiet", o.quiet, "no telemetry table, no progress");
   app.add_option("--forces", o.forces_path,
                  "also write the Coulomb force on every particle before the first step, a line "
                  "'id fx fy fz' each (id = index + 1)")
       ->type_name("FILE");
+  auto* worker = app.add_option("--worker", o.worker_dir,
+                                "run DIR/spec.json for granqd into the run journal "
+                                "DIR/attempt-K/ (docs/slurm.md)")
+                     ->type_name("DIR");
+  auto* attempt = app.add_option("--attempt", o.attempt, "with --worker: K, default 0")
+                      ->check(CLI::Range(0, 1000000))
+                      ->type_name("K");
   try {
     app.parse(argc, argv);
+    if (worker->count() > 0) {
+      if (o.worker_dir.empty()) throw CLI::ValidationError("--worker names a directory");
+      if (!o.spec_path.empty() || out->count() > 0 || resume->count() > 0 ||
+          !o.study_path.empty() || jobs->count() > 0 || !o.forces_path.empty()) {
+        throw CLI::ValidationError(
+            "--worker DIR takes neither SPEC, --out, --resume, --study, --jobs nor --forces");
+      }
+      return o;
+    }
+    if (attempt->count() > 0) throw CLI::ValidationError("--attempt belongs to --worker");
     if (out->count() == 0 && resume->count() == 0) throw CLI::RequiredError("--out or --resume");
     if (out->count() > 0 && resume->count() > 0 && o.out_dir != resume_dir) {
       throw CLI::ValidationError("--out and --resume name different directories");
@@ -141,6 +182,10 @@ std::variant<Options, int> ParseArgs(int argc, char** argv) {
     return granq::cli::ReportParse(app, e);
   }
   return o;
+}
+
+granq::Kernels KernelsOf(const Options& options) {
+  return options.kernels == "portable" ? granq::Kernels::kPortable : granq::Kernels::kAuto;
 }
 
 // "id fx fy fz" per particle, id = index + 1 (as LAMMPS numbers atoms), full precision.
@@ -258,6 +303,7 @@ int Run(const Options& options) {
   config.threads = options.threads > 0
                        ? options.threads
                        : std::max(1, static_cast<int>(std::thread::hardware_concurrency()));
+  config.kernels = KernelsOf(options);
 
   std::optional<granq::Simulation> simulation;
   const fs::path checkpoint = granq::OutputDirectory::CheckpointPath(dir);
@@ -299,7 +345,9 @@ int Run(const Options& options) {
       std::printf("  mesh = %d^3  order = %d", coulomb.mesh, coulomb.assignment_order);
     std::printf("  estimated relative RMS force error = %.2e", coulomb.estimated_error);
   }
-  std::printf("\nthreads: %d  output: %s\n", config.threads, dir.c_str());
+  std::printf("\nthreads: %d%s  output: %s\n", config.threads,
+              config.kernels == granq::Kernels::kPortable ? "  kernels: portable" : "",
+              dir.c_str());
 
   // Run metadata: what the solver actually uses (tuned from coulomb.accuracy).
   char metadata[1024];
@@ -439,7 +487,9 @@ int RunWorkers(const Options& options, const granq::spec::StudyExpansion& expans
                                        run.dir.string(),
                                        "--quiet",
                                        "--threads",
-                                       std::to_string(threads)};
+                                       std::to_string(threads),
+                                       "--kernels",
+                                       options.kernels};
       const std::string log = (run.dir / "granq-sim.log").string();
       std::fflush(nullptr);
       const pid_t pid = ::fork();
@@ -613,6 +663,202 @@ int RunStudy(const Options& options) {
   return 0;
 }
 
+// ---- granq-sim --worker ----------------------------------------------------------------------
+
+// The instruction set the Coulomb kernels dispatch to (as ewald_real_space.cc chooses; never
+// AVX-512 with --kernels portable) and the CPU's model name.
+std::string CpuDescription(granq::Kernels kernels) {
+  __builtin_cpu_init();
+  std::string cpu = "baseline";
+  if (kernels != granq::Kernels::kPortable && __builtin_cpu_supports("avx512f") &&
+      __builtin_cpu_supports("avx512dq") && __builtin_cpu_supports("avx512bw") &&
+      __builtin_cpu_supports("avx512vl")) {
+    cpu = "avx512";
+  } else if (__builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma") &&
+             __builtin_cpu_supports("bmi2")) {
+    cpu = "avx2";
+  }
+  std::ifstream in("/proc/cpuinfo");
+  std::string line;
+  while (std::getline(in, line)) {
+    if (line.rfind("model name", 0) != 0) continue;
+    const auto colon = line.find(':');
+    if (colon != std::string::npos && colon + 2 <= line.size()) cpu += " " + line.substr(colon + 2);
+    break;
+  }
+  return cpu;
+}
+
+std::string HostName() {
+  char name[256] = {};
+  if (::gethostname(name, sizeof name - 1) != 0) return "";
+  return name;
+}
+
+// --threads, else $SLURM_CPUS_PER_TASK (the CPUs Slurm gave the task), else 1.
+int WorkerThreads(int option) {
+  if (option > 0) return option;
+  if (const char* slurm = std::getenv("SLURM_CPUS_PER_TASK")) {
+    char* end = nullptr;
+    const long cpus = std::strtol(slurm, &end, 10);
+    if (end != slurm && *end == '\0' && cpus >= 1 && cpus <= 1024) return static_cast<int>(cpus);
+  }
+  return 1;
+}
+
+// SIGUSR1: granqd cancels the run (scancel --signal=USR1); SIGTERM (Slurm's time limit,
+// preemption, a plain scancel) and SIGINT: checkpoint and stop, to be resumed.
+void OnWorkerSignal(int signal) {
+  if (g_control == nullptr) return;
+  if (signal == SIGUSR1) {
+    g_control->cancel = true;
+  } else {
+    g_control->suspend = true;
+  }
+}
+
+// granq-sim --worker DIR: DIR/spec.json (as granqd writes it, defaults spelled out), resumed
+// from DIR/resume.bin or started (from DIR/initial.xyz for initial.fromRun), every output into
+// the journal DIR/attempt-K/: a start record, the run's records, an end record. A failure before
+// the simulation exists leaves a journal of one end record FAILED.
+int RunWorker(const Options& options) {
+  using granq::v1::JournalEnd;
+  const fs::path dir = options.worker_dir;
+  const fs::path attempt_dir = dir / ("attempt-" + std::to_string(options.attempt));
+  // Signals from now on only set flags; DriveRun looks at them between steps (a signal during
+  // the setup stops the run at its first step boundary).
+  static granq::RunControl control;  // outlives every signal
+  g_control = &control;
+  struct sigaction action {};
+  action.sa_handler = OnWorkerSignal;
+  sigemptyset(&action.sa_mask);
+  action.sa_flags = SA_RESTART;
+  for (const int signal : {SIGTERM, SIGINT, SIGUSR1}) ::sigaction(signal, &action, nullptr);
+
+  std::error_code ignored;
+  if (fs::file_size(attempt_dir / granq::wire::kJournalFileName, ignored) > 0 && !ignored) {
+    std::fprintf(stderr, "granq-sim: %s already holds attempt %d; choose another --attempt\n",
+                 dir.c_str(), options.attempt);
+    return 2;
+  }
+  std::optional<granq::Simulation> simulation;
+  std::unique_ptr<granq::wire::JournalWriter> journal;
+  int64_t particles = 0;
+  auto open_journal = [&] {
+    granq::wire::JournalWriter::Options journal_options;
+    journal_options.particles = particles;
+    journal_options.time = [&simulation] { return simulation ? simulation->time() : 0.0; };
+    journal = std::make_unique<granq::wire::JournalWriter>(attempt_dir, options.attempt,
+                                                           std::move(journal_options));
+  };
+  // The error on stderr and, where the journal can be written, as its end record.
+  auto fail = [&](const std::string& message, int code) {
+    std::fprintf(stderr, "granq-sim: %s\n", message.c_str());
+    try {
+      if (!journal) open_journal();
+      journal->WriteEnd(JournalEnd::FAILED, simulation ? simulation->step() : 0, message);
+    } catch (const std::exception& e) {
+      std::fprintf(stderr, "granq-sim: cannot write the journal's end record: %s\n", e.what());
+    }
+    return code;
+  };
+
+  const fs::path spec_path = dir / "spec.json";
+  granq::v1::RunSpec spec;
+  std::string error;
+  if (!granq::wire::ReadRunSpecFile(spec_path, &spec, &error)) return fail(error, 2);
+  if (const auto errors = granq::spec::ValidateRunSpec(spec); !errors.empty()) {
+    std::string message = spec_path.string() + " is not a valid run spec:";
+    for (const auto& e : errors) message += "\n  " + e.Message();
+    return fail(message, 2);
+  }
+  const fs::path resume = dir / "resume.bin", initial = dir / "initial.xyz";
+  try {
+    granq::SimulationConfig config =
+        granq::spec::ToSimulationConfig(granq::spec::ApplyDefaults(spec));
+    config.threads = WorkerThreads(options.threads);
+    config.kernels = KernelsOf(options);
+    particles = config.particles;
+    if (fs::exists(resume)) {
+      simulation.emplace(config, granq::ReadFile(resume));
+    } else {
+      const bool has_initial = fs::exists(initial);
+      if (spec.initial().has_from_run() != has_initial) {
+        return fail(has_initial ? initial.string() + " is given but the spec has no initial.fromRun"
+                                : "the spec's initial.fromRun needs its state in " +
+                                      initial.string() + " (granqd resolves it)",
+                    2);
+      }
+      if (has_initial) {
+        const granq::Snapshot state = granq::FromExtendedXyz(granq::ReadFile(initial));
+        if (state.position.rows() != config.particles) {
+          return fail(initial.string() + " holds " + std::to_string(state.position.rows()) +
+                          " particles, the spec " + std::to_string(config.particles),
+                      2);
+        }
+        granq::spec::FillInitialState(state, &config);
+      }
+      simulation.emplace(config);
+    }
+  } catch (const granq::ConfigError& e) {
+    return fail(std::string("cannot run this spec: ") + e.what(), 2);
+  } catch (const std::exception& e) {
+    return fail(fs::exists(resume)
+                    ? std::string("cannot resume from ") + resume.string() + ": " + e.what()
+                    : std::string(e.what()),
+                1);
+  }
+  granq::Simulation& sim = *simulation;
+  try {
+    open_journal();
+    granq::v1::JournalStart start;
+    start.set_first_step(sim.step());
+    start.set_next_seq(sim.next_seq());
+    start.set_host(HostName());
+    start.set_cpu(CpuDescription(sim.config().kernels));
+    start.set_threads(sim.config().threads);
+    *start.mutable_coulomb() = granq::spec::ToProto(sim.coulomb_parameters());
+    journal->WriteStart(start);
+  } catch (const std::exception& e) {
+    return fail(e.what(), 1);
+  }
+  if (!options.quiet) {
+    std::printf("granq-sim: worker %s, attempt %d: N = %lld, %s at step %lld, threads %d\n",
+                dir.c_str(), options.attempt, static_cast<long long>(particles),
+                sim.step() > 0 ? "resuming" : "starting", static_cast<long long>(sim.step()),
+                sim.config().threads);
+    std::fflush(stdout);
+  }
+  granq::RunOutcome outcome;
+  try {
+    outcome = granq::DriveRun(sim, *journal, &control);
+  } catch (const std::exception& e) {
+    return fail(e.what(), 1);
+  }
+  JournalEnd::Outcome end = JournalEnd::COMPLETED;
+  int code = 0;
+  const char* said = "completed";
+  if (outcome == granq::RunOutcome::kCancelled) {
+    end = JournalEnd::CANCELLED;
+    said = "cancelled";
+  } else if (outcome == granq::RunOutcome::kSuspended) {
+    end = JournalEnd::SUSPENDED;
+    code = 128 + SIGTERM;
+    said = "suspended";
+  }
+  try {
+    journal->WriteEnd(end, sim.step());
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "granq-sim: cannot write the journal's end record: %s\n", e.what());
+    return 1;
+  }
+  if (!options.quiet) {
+    std::printf("granq-sim: %s at step %lld, t = %.6g; journal %s\n", said,
+                static_cast<long long>(sim.step()), sim.time(), journal->journal_path().c_str());
+  }
+  return code;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -620,6 +866,7 @@ int main(int argc, char** argv) {
   if (const int* code = std::get_if<int>(&parsed)) return *code;
   try {
     const Options& options = std::get<Options>(parsed);
+    if (!options.worker_dir.empty()) return RunWorker(options);
     return options.study_path.empty() ? Run(options) : RunStudy(options);
   } catch (const granq::ConfigError& e) {
     std::fprintf(stderr, "granq-sim: cannot run this spec: %s\n", e.what());

@@ -3,6 +3,7 @@
 #pragma once
 
 #include "granq/config.h"
+#include "granq/formats/records.h"
 #include "granq/v1/run_spec.pb.h"
 
 namespace granq::spec {
@@ -18,5 +19,9 @@ namespace granq::spec {
 // are. ToSimulationConfig gives the same config for the result as for `spec`, and the result
 // validates whenever `spec` does.
 [[nodiscard]] granq::v1::RunSpec ApplyDefaults(const granq::v1::RunSpec& spec);
+
+// The snapshot's positions, velocities (and spins, for rough spheres) as config's initial state:
+// how a run continues from another run's snapshot (initial.fromRun), in granqd and in a job.
+void FillInitialState(const granq::Snapshot& snapshot, granq::SimulationConfig* config);
 
 }  // namespace granq::spec

@@ -29,5 +29,10 @@ inline constexpr int32_t kMaxRdfBins = 100'000;
 inline constexpr int32_t kMaxRdfWindow = 100'000;
 inline constexpr int32_t kMaxSamplesPerDecade = 1000;
 inline constexpr int kMaxRunIdLength = 64;
+// resources (resources.h estimates the unset ones)
+inline constexpr int32_t kMaxCores = 1024;
+inline constexpr int64_t kMaxMemoryMb = 16'777'216;  // MiB: 16 TiB
+inline constexpr int64_t kMinTimeLimitSeconds = 60;
+inline constexpr int64_t kMaxTimeLimitSeconds = 365 * 86'400;
 
 }  // namespace granq::spec

@@ -94,6 +94,23 @@ std::string Quote(std::string_view text) {
   return result;
 }
 
+// A valid Duration as in protobuf's JSON mapping: "90s", "-1.500s", "0.000000001s".
+std::string DurationText(int64_t seconds, int32_t nanos) {
+  std::string text = (seconds < 0 || nanos < 0) ? "-" : "";
+  text += std::to_string(seconds < 0 ? -static_cast<uint64_t>(seconds) : seconds);
+  if (nanos != 0) {
+    char fraction[16];
+    std::snprintf(fraction, sizeof fraction, ".%09d", nanos < 0 ? -nanos : nanos);
+    std::string digits(fraction);
+    // 3, 6 or 9 digits, as the JSON printer writes them.
+    while (digits.size() > 4 && digits.compare(digits.size() - 3, 3, "000") == 0) {
+      digits.resize(digits.size() - 3);
+    }
+    text += digits;
+  }
+  return text + "s";
+}
+
 bool IsRunIdChar(char c) {
   return (c >= 'A' && c <= 'Z') || (c >= 'a' && c <= 'z') || (c >= '0' && c <= '9') || c == '_' ||
          c == '-';
@@ -146,6 +163,7 @@ class Validator {
     CheckStop();
     CheckOutput();
     CheckInitial();
+    CheckResources();
     return std::move(errors_);
   }
 
@@ -344,6 +362,32 @@ class Validator {
         diameter_ok_) {
       CheckOverlaps(initial.positions());
     }
+  }
+
+  void CheckResources() {
+    if (!spec_.has_resources()) return;
+    const auto& resources = spec_.resources();
+    CheckInteger("resources.cores", resources.has_cores(), resources.cores(), 1, kMaxCores);
+    CheckInteger("resources.memoryMb", resources.has_memory_mb(), resources.memory_mb(), 1,
+                 kMaxMemoryMb, " (MiB)");
+    if (!resources.has_time_limit()) return;
+    const int64_t seconds = resources.time_limit().seconds();
+    const int32_t nanos = resources.time_limit().nanos();
+    const std::string range = FormatLimit(kMinTimeLimitSeconds) + "s .. " +
+                              FormatLimit(kMaxTimeLimitSeconds) + "s (1 minute to 365 days)";
+    // A Duration's nanos lie in (-1e9, 1e9) and share the sign of its seconds.
+    if (nanos <= -1'000'000'000 || nanos >= 1'000'000'000 || (seconds > 0 && nanos < 0) ||
+        (seconds < 0 && nanos > 0)) {
+      Add("resources.timeLimit",
+          "seconds " + std::to_string(seconds) + ", nanos " + std::to_string(nanos),
+          "a Duration with nanos in -999999999 .. 999999999 of the sign of its seconds, " + range);
+      return;
+    }
+    if (seconds >= kMinTimeLimitSeconds &&
+        (seconds < kMaxTimeLimitSeconds || (seconds == kMaxTimeLimitSeconds && nanos == 0))) {
+      return;
+    }
+    Add("resources.timeLimit", DurationText(seconds, nanos), range);
   }
 
   // Length and values of one flat xyz array; `box` (if known) bounds the values to [0, box).

@@ -16,7 +16,8 @@ namespace granq::spec {
 // Inline positions are checked for overlaps (minimum image, O(N) with linked cells). At most
 // kMaxErrorsPerArray offending entries are listed per array, followed by a count. Safe on hostile
 // input: sizes are checked before they are used, and work and memory stay O(array size).
-// A fromRun reference is checked for form only; only the service can resolve it.
+// A fromRun reference is checked for form only; only the service can resolve it. Given
+// resources are checked against their ranges; unset ones are estimated at submit (resources.h).
 [[nodiscard]] std::vector<granq::FieldError> ValidateRunSpec(const granq::v1::RunSpec& spec);
 
 // The characters of a run's or a study's name: [A-Za-z0-9 ._:-] (no quotes, no control

@@ -1,7 +1,5 @@
 #include "store/job_store.h"
 
-#include <openssl/evp.h>
-
 #include <algorithm>
 #include <array>
 #include <charconv>
@@ -11,6 +9,7 @@
 #include <utility>
 
 #include "store/sqlite.h"
+#include "wire/journal.h"
 
 namespace granq::server {
 namespace {
@@ -137,6 +136,24 @@ ALTER TABLE runs ADD COLUMN point INTEGER;
 ALTER TABLE runs ADD COLUMN replica INTEGER;
 ALTER TABLE runs ADD COLUMN ended_ns INTEGER;
 CREATE INDEX runs_by_study ON runs (study_id, point, replica);
+)sql",
+     nullptr},
+    // v4 -> v5: the attempts of runs handed to an external scheduler (the Slurm executor).
+    {R"sql(
+CREATE TABLE executor_jobs (
+  run_id TEXT NOT NULL REFERENCES runs (id),
+  attempt INTEGER NOT NULL,
+  executor TEXT NOT NULL,
+  job_name TEXT NOT NULL,
+  job_id TEXT,
+  submitted_ns INTEGER,
+  ended_ns INTEGER,
+  scheduler_state TEXT,
+  reason TEXT,
+  cancel_requested INTEGER NOT NULL DEFAULT 0,
+  PRIMARY KEY (run_id, attempt)
+) WITHOUT ROWID;
+CREATE INDEX executor_jobs_open ON executor_jobs (executor, ended_ns);
 )sql",
      nullptr},
 }};
@@ -1051,20 +1068,88 @@ bool HasInlineArrays(const granq::v1::InitialState& initial) {
          initial.angular_velocities_size() > 0;
 }
 
-std::string Sha256Hex(std::string_view data) {
-  std::array<unsigned char, EVP_MAX_MD_SIZE> digest{};
-  unsigned int size = 0;
-  if (EVP_Digest(data.data(), data.size(), digest.data(), &size, EVP_sha256(), nullptr) != 1) {
-    throw StoreError("SHA-256 failed (OpenSSL EVP_Digest)");
+std::string Sha256Hex(std::string_view data) { return granq::wire::Sha256Hex(data); }
+
+// ---- Executor jobs ----
+
+namespace {
+
+constexpr const char* kExecutorJobColumns =
+    "SELECT run_id, attempt, executor, job_name, job_id, submitted_ns, ended_ns, "
+    "scheduler_state, reason, cancel_requested FROM executor_jobs ";
+
+ExecutorJob ReadExecutorJob(const Statement& row) {
+  ExecutorJob job;
+  job.run_id = row.ColumnText(0);
+  job.attempt = row.ColumnInt(1);
+  job.executor = row.ColumnText(2);
+  job.job_name = row.ColumnText(3);
+  job.job_id = row.ColumnIsNull(4) ? "" : row.ColumnText(4);
+  job.submitted_ns = row.ColumnIsNull(5) ? 0 : row.ColumnInt64(5);
+  job.ended_ns = row.ColumnIsNull(6) ? 0 : row.ColumnInt64(6);
+  job.scheduler_state = row.ColumnIsNull(7) ? "" : row.ColumnText(7);
+  job.reason = row.ColumnIsNull(8) ? "" : row.ColumnText(8);
+  job.cancel_requested = row.ColumnInt(9) != 0;
+  return job;
+}
+
+}  // namespace
+
+void JobStore::PutExecutorJob(const ExecutorJob& job) {
+  std::lock_guard lock(impl_->mu);
+  WriteTimer timer(impl_->write_observer);
+  Statement upsert(impl_->db,
+                   "INSERT INTO executor_jobs (run_id, attempt, executor, job_name, job_id, "
+                   "submitted_ns, ended_ns, scheduler_state, reason, cancel_requested) VALUES "
+                   "(?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10) ON CONFLICT (run_id, attempt) DO "
+                   "UPDATE SET executor = excluded.executor, job_name = excluded.job_name, "
+                   "job_id = excluded.job_id, submitted_ns = excluded.submitted_ns, "
+                   "ended_ns = excluded.ended_ns, scheduler_state = excluded.scheduler_state, "
+                   "reason = excluded.reason, cancel_requested = excluded.cancel_requested");
+  upsert.Bind(1, job.run_id);
+  upsert.Bind(2, job.attempt);
+  upsert.Bind(3, job.executor);
+  upsert.Bind(4, job.job_name);
+  if (job.job_id.empty()) {
+    upsert.BindNull(5);
+  } else {
+    upsert.Bind(5, job.job_id);
   }
-  static constexpr char kHex[] = "0123456789abcdef";
-  std::string hex;
-  hex.reserve(2 * size);
-  for (unsigned int i = 0; i < size; ++i) {
-    hex.push_back(kHex[digest[i] >> 4]);
-    hex.push_back(kHex[digest[i] & 0xf]);
+  if (job.submitted_ns > 0) {
+    upsert.Bind(6, job.submitted_ns);
+  } else {
+    upsert.BindNull(6);
   }
-  return hex;
+  if (job.ended_ns > 0) {
+    upsert.Bind(7, job.ended_ns);
+  } else {
+    upsert.BindNull(7);
+  }
+  upsert.Bind(8, job.scheduler_state);
+  upsert.Bind(9, job.reason);
+  upsert.Bind(10, job.cancel_requested ? 1 : 0);
+  upsert.Execute();
+}
+
+std::vector<ExecutorJob> JobStore::OpenExecutorJobs(const std::string& executor) const {
+  std::lock_guard lock(impl_->mu);
+  Statement select(impl_->db, std::string(kExecutorJobColumns) +
+                                  "WHERE executor = ?1 AND ended_ns IS NULL ORDER BY run_id, "
+                                  "attempt");
+  select.Bind(1, executor);
+  std::vector<ExecutorJob> jobs;
+  while (select.Step()) jobs.push_back(ReadExecutorJob(select));
+  return jobs;
+}
+
+std::vector<ExecutorJob> JobStore::ExecutorJobsOf(const std::string& run_id) const {
+  std::lock_guard lock(impl_->mu);
+  Statement select(impl_->db,
+                   std::string(kExecutorJobColumns) + "WHERE run_id = ?1 ORDER BY attempt");
+  select.Bind(1, run_id);
+  std::vector<ExecutorJob> jobs;
+  while (select.Step()) jobs.push_back(ReadExecutorJob(select));
+  return jobs;
 }
 
 }  // namespace granq::server

@@ -55,6 +55,22 @@ struct Artifact {
   std::string sha256;  // lower-case hex of the file contents
 };
 
+// One attempt of a run handed to an external scheduler (docs/slurm.md): a batch job, recorded
+// before it is submitted (job_id empty until the scheduler answers), so that a restarted granqd
+// finds every job it may have submitted.
+struct ExecutorJob {
+  std::string run_id;
+  int attempt = 0;       // 0, 1, ...: each a job of its own, resumed from the last checkpoint
+  std::string executor;  // "slurm"
+  std::string job_name;  // unique per attempt: how a job whose id was not recorded is found
+  std::string job_id;    // the scheduler's ("1234", or "1234_5" for an array task)
+  int64_t submitted_ns = 0;
+  int64_t ended_ns = 0;         // 0 while the attempt has not ended
+  std::string scheduler_state;  // the scheduler's last state (PENDING, RUNNING, TIMEOUT, ...)
+  std::string reason;
+  bool cancel_requested = false;  // granq cancelled it (else a CANCELLED job came from outside)
+};
+
 struct ListQuery {
   std::optional<std::string> owner;                              // nullopt = every owner
   granq::v1::RunState state = granq::v1::RUN_STATE_UNSPECIFIED;  // UNSPECIFIED = all
@@ -105,7 +121,7 @@ struct InsertOutcome {
 
 class JobStore {
  public:
-  static constexpr int kSchemaVersion = 4;
+  static constexpr int kSchemaVersion = 5;
 
   // Opens or creates the database and migrates it to kSchemaVersion. Throws StoreError.
   static std::unique_ptr<JobStore> Open(const std::filesystem::path& path);
@@ -193,6 +209,13 @@ class JobStore {
                             const granq::v1::StudyPointResults& results);
   // The stored results of every point that has any, by point.
   std::vector<StoredPointResults> GetStudyPointResults(const std::string& study_id) const;
+
+  // Executor jobs: inserted or updated by (run_id, attempt).
+  void PutExecutorJob(const ExecutorJob& job);
+  // The attempts of `executor` not ended, by run and attempt.
+  std::vector<ExecutorJob> OpenExecutorJobs(const std::string& executor) const;
+  // Every attempt of one run, oldest first.
+  std::vector<ExecutorJob> ExecutorJobsOf(const std::string& run_id) const;
 
   // Number of runs in each state that has any.
   std::map<granq::v1::RunState, int64_t> CountRunsByState() const;

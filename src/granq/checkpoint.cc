@@ -84,7 +84,8 @@ class Reader {
   size_t pos_ = 0;
 };
 
-// Everything that shapes the trajectory and the telemetry sequence; not stop or threads.
+// Everything that shapes the trajectory and the telemetry sequence; not stop, threads or kernels
+// (a checkpoint moves between CPUs with and without AVX-512).
 uint64_t Fingerprint(const SimulationConfig& c) {
   Writer w;
   w.Put(c.particles);

@@ -15,6 +15,15 @@ namespace granq {
 
 enum class CoulombMethod { kMinimumImage, kEwald, kPppm };
 
+// The force kernels the Coulomb solvers run, where they have several per instruction set.
+// kAuto: the fastest this CPU has (AVX-512 where available). kPortable: what a CPU without
+// AVX-512 runs (the portable pair loops, and the AVX2 builds of the kernels compiled per
+// instruction set): for tests, and for reproducing on this machine the trajectory of a node of
+// the other kind. The two differ in the last bits of the all-pairs (minimum-image, and Ewald /
+// PPPM real space without cells) forces only. Not part of the checkpoint: a checkpoint written
+// with one resumes with the other.
+enum class Kernels { kAuto, kPortable };
+
 // Stop conditions: the run ends at whichever is reached first. A negative value means "not set".
 struct StopCondition {
   double time = -1.0;         // simulated time
@@ -63,7 +72,8 @@ struct SimulationConfig {
   std::vector<double> initial_velocities;          // empty = Maxwell-Boltzmann at temperature
   std::vector<double> initial_angular_velocities;  // empty = Maxwell-Boltzmann at temperature
                                                    // (rough spheres only)
-  int threads = 1;  // OpenMP threads for this run; results do not depend on it
+  int threads = 1;                   // OpenMP threads for this run; results do not depend on it
+  Kernels kernels = Kernels::kAuto;  // see Kernels; not in checkpoints, like threads
 
   // Rotation is simulated only for rough spheres (beta > -1).
   bool rotation() const { return tangential_restitution > -1.0; }

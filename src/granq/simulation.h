@@ -32,7 +32,7 @@ class Simulation {
   // forces at the initial positions. Throws ConfigError if the config cannot be run.
   explicit Simulation(SimulationConfig config);
   // Continues a run from SaveCheckpoint()'s bytes. The config must be the one the checkpoint
-  // was written with, except for stop conditions and threads. Extending stop.steps or
+  // was written with, except for stop conditions, threads and kernels. Extending stop.steps or
   // stop.temperature continues the trajectory exactly; extending stop.time does not, since the
   // adaptive step was shortened to land on the old stop.time. Throws CheckpointError if the
   // data is damaged, of another format version or of another run.

@@ -1,13 +1,20 @@
 // Minimum-image Coulomb (seed eq. 3.8) against an independent brute-force sum over the 27
 // nearest images, its two kernels against each other, thread independence and the background
-// constant. Newton's third law and F = -grad E: coulomb_invariants_test.cc, for every method.
+// constant; and SimulationConfig::kernels = kPortable against kAuto for every method. Newton's
+// third law and F = -grad E: coulomb_invariants_test.cc, for every method.
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstdio>
+#include <functional>
+#include <memory>
 #include <numbers>
 #include <vector>
 
+#include "granq/coulomb/coulomb_solver.h"
+#include "granq/coulomb/ewald_coulomb.h"
 #include "granq/coulomb/minimum_image_coulomb.h"
+#include "granq/coulomb/pppm_coulomb.h"
 #include "granq/error.h"
 #include "granq/random.h"
 #include "test_systems.h"
@@ -129,6 +136,88 @@ TEST(MinimumImageCoulomb, BackgroundConstantIsTheCubeIntegralOfInverseDistance) 
   EXPECT_NEAR(MinimumImageCoulomb::kBackgroundConstant, mean, 4 * error);
   EXPECT_NEAR(MinimumImageCoulomb::kBackgroundConstant,
               3 * std::log(2 + std::sqrt(3.0)) - std::numbers::pi / 2, 1e-15);
+}
+
+// SimulationConfig::kernels = kPortable (what a CPU without AVX-512 runs) against kAuto. Only the
+// all-pairs sums have an AVX-512 kernel of their own (minimum image, and the Ewald / PPPM real
+// space when it takes all pairs): FMA and a refined reciprocal square root put them ~1e-13 apart
+// on an AVX-512 CPU, and they are the same code elsewhere. Everything else (the real-space cells,
+// the Ewald reciprocal sums, the PPPM mesh kernels and own FFTs) runs the same IEEE operations at
+// every instruction set: the same bits on any CPU, which kPortable checks here on AVX-512.
+void ExpectPortableMatchesAuto(const char* what,
+                               const std::function<std::unique_ptr<CoulombSolver>(Kernels)>& make,
+                               const Eigen::ArrayX3d& r, double energy_scale, bool same_bits) {
+  Eigen::ArrayX3d f_auto, f_portable;
+  const double e_auto = make(Kernels::kAuto)->ComputeForces(r, f_auto);
+  const double e_portable = make(Kernels::kPortable)->ComputeForces(r, f_portable);
+  const double rms = testing::RelativeRmsError(f_portable, f_auto);
+  const double energy = std::abs(e_portable - e_auto) / energy_scale;
+  std::printf("%-34s kPortable vs kAuto: relative RMS force difference %.2e, energy %.2e\n", what,
+              rms, energy);
+  EXPECT_LE(rms, 1e-12) << what;
+  EXPECT_LE(energy, 1e-12) << what;
+  if (same_bits) {
+    EXPECT_EQ(e_portable, e_auto) << what;
+    EXPECT_TRUE((f_portable == f_auto).all())
+        << what << ": max difference " << (f_portable - f_auto).abs().maxCoeff();
+  }
+}
+
+TEST(CoulombKernels, PortableMatchesAutoForEveryMethod) {
+  const bool avx512 = MinimumImageCoulomb::CpuHasAvx512();
+  // Through MakeCoulombSolver, as the engine builds them: 1000 unit charges at number density 0.1
+  // (the LAMMPS comparison's gas), tuned to the default accuracy.
+  const int n = 1000;
+  const testing::ChargedSystem gas = testing::BenchmarkGas(n, 3);
+  SimulationConfig config = testing::HardSphereConfig(n, 0.1 * std::numbers::pi / 6.0, 3);
+  config.charge = 1.0;
+  config.threads = 2;
+  // Energies per particle on the scale q^2 / a (the minimum-image total nearly cancels against
+  // its background term).
+  const double energy_scale = n / testing::IonSphereRadius(n, gas.box);
+  {
+    config.kernels = Kernels::kPortable;
+    const auto solver = MakeCoulombSolver(config, gas.box);
+    const auto* minimum_image = dynamic_cast<const MinimumImageCoulomb*>(solver.get());
+    ASSERT_NE(minimum_image, nullptr);
+    EXPECT_EQ(minimum_image->kernel(), Kernel::kPortable);
+  }
+  for (const auto method : {CoulombMethod::kMinimumImage, CoulombMethod::kEwald}) {
+    config.coulomb_method = method;
+    ExpectPortableMatchesAuto(
+        method == CoulombMethod::kEwald ? "Ewald (tuned)" : "minimum image",
+        [&](Kernels k) {
+          SimulationConfig c = config;
+          c.kernels = k;
+          return MakeCoulombSolver(c, gas.box);
+        },
+        gas.position, energy_scale, !avx512);
+  }
+  // Fixed parameters, so that the real space takes all pairs (r_c = L/2) or cells (r_c = L/4), on
+  // a neutral mixture.
+  const double length = 21.5;
+  const testing::ChargedSystem mix = testing::NeutralMixture(n, length, 0.8, 4);
+  const PeriodicBox box{length};
+  const double mix_scale = n / testing::IonSphereRadius(n, box);
+  for (const double fraction : {0.5, 0.25}) {
+    const bool cells = fraction < 0.5;
+    const double cutoff = fraction * length, alpha = 3.5 / cutoff;
+    ExpectPortableMatchesAuto(
+        cells ? "Ewald (cells)" : "Ewald (all pairs)",
+        [&](Kernels k) {
+          return std::make_unique<EwaldCoulomb>(
+              box, mix.charge, EwaldParameters{.alpha = alpha, .cutoff = cutoff, .n_max = 8}, 2, k);
+        },
+        mix.position, mix_scale, cells || !avx512);
+    ExpectPortableMatchesAuto(
+        cells ? "PPPM (cells, own FFTs)" : "PPPM (all pairs, own FFTs)",
+        [&](Kernels k) {
+          return std::make_unique<PppmCoulomb>(
+              box, mix.charge,
+              PppmParameters{.alpha = alpha, .cutoff = cutoff, .mesh = 32, .order = 5}, 2, k);
+        },
+        mix.position, mix_scale, cells || !avx512);
+  }
 }
 
 }  // namespace

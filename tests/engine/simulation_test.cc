@@ -5,8 +5,10 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstdio>
 #include <numeric>
 
+#include "granq/coulomb/minimum_image_coulomb.h"
 #include "granq/error.h"
 #include "test_support.h"
 #include "test_systems.h"
@@ -233,6 +235,59 @@ TEST(Simulation, ResumeMayExtendTheStopCondition) {
   DriveRun(resumed, rest);
   EXPECT_TRUE((resumed.state().position == full.state().position).all());
   EXPECT_EQ(rest.TelemetryRows(), all.TelemetryRows(rest.telemetry.front().seq));
+}
+
+// A checkpoint moves between CPU kinds: written by a kAuto run, resumed with kPortable (what a
+// node without AVX-512 runs; SimulationConfig::kernels is not in the checkpoint). The restored
+// state is the checkpointed one, bit for bit. The continuation then sees all-pairs forces ~1e-13
+// apart on an AVX-512 CPU (coulomb_test.cc, CoulombKernels), which the collisions amplify; on a
+// CPU without AVX-512 the two kinds run the same kernels and give the same bits. Either way a
+// kPortable continuation is deterministic: two resumptions of one checkpoint agree bit for bit.
+TEST(Simulation, CheckpointOfAutoKernelsResumesWithPortableKernels) {
+  const bool avx512 = MinimumImageCoulomb::CpuHasAvx512();
+  for (const auto method : {CoulombMethod::kMinimumImage, CoulombMethod::kEwald}) {
+    SCOPED_TRACE(method == CoulombMethod::kEwald ? "Ewald" : "minimum image");
+    auto c = ReproducibilityConfig();
+    c.coulomb_method = method;
+    c.threads = 2;
+    Simulation original(c);
+    for (int s = 0; s < 200; ++s) original.Step();
+    const std::string checkpoint = original.SaveCheckpoint();
+    auto portable = c;
+    portable.kernels = Kernels::kPortable;
+    Simulation resumed(portable, checkpoint), again(portable, checkpoint);
+    EXPECT_EQ(resumed.step(), original.step());
+    EXPECT_EQ(resumed.time(), original.time());
+    EXPECT_EQ(resumed.temperature(), original.temperature());
+    EXPECT_TRUE((resumed.state().position == original.state().position).all());
+    EXPECT_TRUE((resumed.state().velocity == original.state().velocity).all());
+    EXPECT_TRUE((resumed.state().angular_velocity == original.state().angular_velocity).all());
+    EXPECT_TRUE((resumed.state().force == original.state().force).all());
+    for (int s = 0; s < 200; ++s) {
+      original.Step();
+      resumed.Step();
+      again.Step();
+    }
+    const double dt = std::abs(resumed.temperature() / original.temperature() - 1.0);
+    const double dx = (resumed.state().position - original.state().position).abs().maxCoeff();
+    std::printf(
+        "%s, 200 steps after the checkpoint: kPortable vs kAuto relative temperature difference "
+        "%.2e, largest position difference %.2e d\n",
+        method == CoulombMethod::kEwald ? "Ewald" : "minimum image", dt, dx);
+    EXPECT_LE(dt, 1e-9);
+    if (!avx512) {
+      EXPECT_EQ(resumed.temperature(), original.temperature());
+      EXPECT_TRUE((resumed.state().position == original.state().position).all());
+    }
+    EXPECT_EQ(resumed.time(), again.time());
+    EXPECT_EQ(resumed.temperature(), again.temperature());
+    EXPECT_TRUE((resumed.state().position == again.state().position).all());
+    EXPECT_TRUE((resumed.state().velocity == again.state().velocity).all());
+    EXPECT_EQ(resumed.SaveCheckpoint(), again.SaveCheckpoint());
+    // And back: a kPortable checkpoint resumes under kAuto.
+    Simulation back(c, resumed.SaveCheckpoint());
+    EXPECT_TRUE((back.state().position == resumed.state().position).all());
+  }
 }
 
 TEST(Simulation, DamagedOrForeignCheckpointsAreRefused) {

@@ -9,3 +9,8 @@ add_test(NAME AseReadsSnapshots
   COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/ase_read_back.sh $<TARGET_FILE:granq-sim>
           ${DEBIAN_PYTHON3} ${CMAKE_CURRENT_SOURCE_DIR}/ase_read_back.py)
 set_tests_properties(AseReadsSnapshots PROPERTIES TIMEOUT 300)
+
+# The run journal of granq-sim --worker (proto/wire/journal.h): framing, torn tails, damage.
+add_executable(journal_test journal_test.cc)
+target_link_libraries(journal_test PRIVATE granq_wire granq_warnings GTest::gtest_main)
+gtest_discover_tests(journal_test)

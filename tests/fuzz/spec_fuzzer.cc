@@ -1,6 +1,7 @@
 // Fuzz target for the run-spec parser and validation: any byte string goes through
-// protobuf's JSON parser and, if it parses, through ValidateRunSpec, ApplyDefaults and the
-// conversion to the engine config. Nothing may crash, hang or allocate without bound.
+// protobuf's JSON parser and, if it parses, through ValidateRunSpec, ApplyDefaults, the
+// conversion to the engine config and FillResources. Nothing may crash, hang or allocate without
+// bound.
 //   libFuzzer (clang, -DGRANQ_FUZZ=ON): build/fuzz/bin/spec_fuzzer tests/fuzz/corpus
 //   replay (any compiler, in CTest):    spec_fuzz_replay FILE...
 #include <cstddef>
@@ -8,6 +9,7 @@
 #include <string_view>
 
 #include "spec/convert.h"
+#include "spec/resources.h"
 #include "spec/validate.h"
 #include "wire/spec_json.h"
 
@@ -25,5 +27,9 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   const auto config = granq::spec::ToSimulationConfig(full);
   (void)config;
   (void)granq::wire::RunSpecToJson(full);
+  // The estimated resources are within their ranges, whatever the cap.
+  auto filled = full;
+  granq::spec::FillResources(&filled, static_cast<int>(size % 3));
+  if (!granq::spec::ValidateRunSpec(filled).empty()) __builtin_trap();
   return 0;
 }

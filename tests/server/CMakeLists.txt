@@ -8,6 +8,7 @@ add_executable(scheduler_test
   fair_queue_test.cc
   feed_waiter_test.cc
   log_test.cc
+  slurm_text_test.cc
   store_writer_test.cc
   stream_slots_test.cc)
 target_link_libraries(scheduler_test PRIVATE granq_server_lib granq_warnings GTest::gtest_main)

@@ -153,5 +153,31 @@ TEST(FairQueue, ARunPutBackIsPassedOverLikeAnyOtherWhileItsOwnerIsAtTheLimit) {
   EXPECT_FALSE(q.Pop(Any).has_value());
 }
 
+TEST(FairQueue, AWaitingHeadStopsThePopSoThatNoLaterRunOvertakesIt) {
+  FairQueue q;
+  q.Push("a", "a-wide");
+  q.Push("a", "a-narrow");
+  q.Push("b", "b-narrow");
+  // a's first run does not fit yet: nobody starts, though b's would fit.
+  const auto wide_waits = [](const std::string&, const std::string& run) {
+    return run == "a-wide" ? FairQueue::Admit::kWait : FairQueue::Admit::kStart;
+  };
+  EXPECT_FALSE(q.Pop(wide_waits).has_value());
+  EXPECT_EQ(q.CountsByOwner(), (std::map<std::string, size_t>{{"a", 2}, {"b", 1}}));
+  // A user passed over (a quota) is skipped, not waited for.
+  const auto a_passed = [](const std::string& owner, const std::string&) {
+    return owner == "a" ? FairQueue::Admit::kPass : FairQueue::Admit::kStart;
+  };
+  std::string owner;
+  EXPECT_EQ(*q.Pop(a_passed, &owner), "b-narrow");
+  EXPECT_EQ(owner, "b");
+  const auto start = [](const std::string&, const std::string&) {
+    return FairQueue::Admit::kStart;
+  };
+  EXPECT_EQ(*q.Pop(start), "a-wide");
+  EXPECT_EQ(*q.Pop(start), "a-narrow");
+  EXPECT_TRUE(q.empty());
+}
+
 }  // namespace
 }  // namespace granq::server

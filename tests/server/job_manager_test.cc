@@ -576,6 +576,55 @@ TEST_F(JobManagerTest, MaxRunningPerUserHoldsAUsersFurtherRunsInTheQueue) {
   }
 }
 
+// The local executor packs runs by resources.cores into the core budget (--workers), in the
+// fair queue's order: a run whose cores do not fit yet waits, and the runs behind it wait too,
+// so that a wide run is not starved by narrow ones. Unset resources are filled at submit, the
+// cores at most the budget; asking for more is RESOURCE_EXHAUSTED naming the field.
+TEST_F(JobManagerTest, RunsArePackedByTheirCoresInQueueOrder) {
+  Make(Options(2), /*start=*/false);
+  RunSpec narrow = LongSpec();
+  narrow.mutable_resources()->set_cores(1);
+  RunSpec wide = LongSpec();
+  wide.mutable_resources()->set_cores(2);
+  const RunProto first = Submit(narrow, "alice");
+  const RunProto second = Submit(wide, "alice");
+  const RunProto third = Submit(narrow, "alice");
+  manager_->Start();
+  WaitRunning(first.id());
+  // One core is free, but the wide run is next and needs two: nothing overtakes it.
+  std::this_thread::sleep_for(milliseconds(300));
+  EXPECT_EQ(Get(second.id()).state(), granq::v1::QUEUED);
+  EXPECT_EQ(Get(third.id()).state(), granq::v1::QUEUED);
+  ASSERT_TRUE(manager_->Cancel(first.id(), "alice").ok());
+  WaitForState(first.id(), granq::v1::CANCELLED);
+  WaitRunning(second.id());
+  std::this_thread::sleep_for(milliseconds(300));
+  EXPECT_EQ(Get(third.id()).state(), granq::v1::QUEUED);  // the wide run holds both cores
+  EXPECT_EQ(manager_->Node().running.size(), 1u);
+  ASSERT_TRUE(manager_->Cancel(second.id(), "alice").ok());
+  WaitForState(second.id(), granq::v1::CANCELLED);
+  WaitRunning(third.id());
+  ASSERT_TRUE(manager_->Cancel(third.id(), "alice").ok());
+  WaitForState(third.id(), granq::v1::CANCELLED);
+
+  // The estimate fills what is unset; given fields are kept.
+  const RunProto estimated = Submit(Spec());
+  EXPECT_EQ(estimated.spec().resources().cores(), 1);  // 100 particles
+  EXPECT_GE(estimated.spec().resources().memory_mb(), 256);
+  EXPECT_GE(estimated.spec().resources().time_limit().seconds(), 600);
+  RunSpec given = Spec();
+  given.mutable_resources()->set_memory_mb(1234);
+  EXPECT_EQ(Submit(given).spec().resources().memory_mb(), 1234);
+  EXPECT_EQ(Get(estimated.id()).spec().resources().cores(), 1);  // as stored
+  RunSpec too_wide = Spec();
+  too_wide.mutable_resources()->set_cores(3);
+  const auto refused = manager_->Submit(too_wide, "alice", "", AnyOwner);
+  EXPECT_EQ(refused.status.code, StatusCode::kResourceExhausted);
+  EXPECT_TRUE(Contains(refused.status.message, "resources.cores = 3")) << refused.status.message;
+  EXPECT_TRUE(Contains(refused.status.message, "at most 2 cores")) << refused.status.message;
+  EXPECT_EQ(WaitForState(estimated.id(), granq::v1::SUCCEEDED).executor(), "local");
+}
+
 TEST_F(JobManagerTest, CancelOfAQueuedAndOfARunningRun) {
   Make(1);
   const RunProto running = Submit(LongSpec());

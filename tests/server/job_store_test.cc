@@ -194,23 +194,70 @@ class JobStoreTest : public ::testing::Test {
   fs::path path_;
 };
 
-TEST_F(JobStoreTest, OpenCreatesSchemaVersion4InWalMode) {
+TEST_F(JobStoreTest, OpenCreatesSchemaVersion5InWalMode) {
   auto store = Open();
   EXPECT_EQ(store->schema_version(), JobStore::kSchemaVersion);
-  EXPECT_EQ(JobStore::kSchemaVersion, 4);
+  EXPECT_EQ(JobStore::kSchemaVersion, 5);
   EXPECT_TRUE(fs::exists(path_));
-  EXPECT_EQ(RawQuery(path_, "PRAGMA user_version"), "4");
+  EXPECT_EQ(RawQuery(path_, "PRAGMA user_version"), "5");
   EXPECT_EQ(RawQuery(path_, "PRAGMA journal_mode"), "wal");
   EXPECT_EQ(RawQuery(path_,
                      "SELECT group_concat(name, ',') FROM (SELECT name FROM sqlite_schema WHERE "
                      "type = 'table' ORDER BY name)"),
-            "artifacts,rdf,rdf_frames,run_inline_initial,run_specs,runs,studies,study_points,"
-            "telemetry");
+            "artifacts,executor_jobs,rdf,rdf_frames,run_inline_initial,run_specs,runs,studies,"
+            "study_points,telemetry");
   EXPECT_EQ(RawQuery(path_,
                      "SELECT group_concat(name, ',') FROM (SELECT name FROM sqlite_schema WHERE "
                      "type = 'index' AND sql IS NOT NULL ORDER BY name)"),
-            "runs_by_owner,runs_by_request,runs_by_state,runs_by_study,studies_by_owner,"
-            "studies_by_request");
+            "executor_jobs_open,runs_by_owner,runs_by_request,runs_by_state,runs_by_study,"
+            "studies_by_owner,studies_by_request");
+}
+
+TEST_F(JobStoreTest, ExecutorJobsAreKeptPerAttemptUntilTheyEnd) {
+  auto store = Open();
+  store->InsertRun(MakeRun("run-a", "alice", granq::v1::QUEUED));
+  ExecutorJob job;
+  job.run_id = "run-a";
+  job.attempt = 0;
+  job.executor = "slurm";
+  job.job_name = "granq-run-a-0";
+  store->PutExecutorJob(job);  // recorded before the submit: no job id yet
+  auto open = store->OpenExecutorJobs("slurm");
+  ASSERT_EQ(open.size(), 1u);
+  EXPECT_EQ(open[0].job_id, "");
+  EXPECT_EQ(open[0].submitted_ns, 0);
+  job.job_id = "17_3";
+  job.submitted_ns = 1000;
+  job.scheduler_state = "RUNNING";
+  store->PutExecutorJob(job);
+  job.ended_ns = 2000;
+  job.scheduler_state = "TIMEOUT";
+  job.reason = "TimeLimit";
+  store->PutExecutorJob(job);
+  ExecutorJob retry = job;
+  retry.attempt = 1;
+  retry.job_name = "granq-run-a-1";
+  retry.job_id = "18";
+  retry.ended_ns = 0;
+  retry.scheduler_state = "PENDING";
+  retry.reason = "";
+  retry.cancel_requested = true;
+  store->PutExecutorJob(retry);
+  store.reset();  // the daemon restarts
+  store = Open();
+  open = store->OpenExecutorJobs("slurm");
+  ASSERT_EQ(open.size(), 1u);
+  EXPECT_EQ(open[0].attempt, 1);
+  EXPECT_EQ(open[0].job_id, "18");
+  EXPECT_TRUE(open[0].cancel_requested);
+  EXPECT_TRUE(store->OpenExecutorJobs("other").empty());
+  const auto all = store->ExecutorJobsOf("run-a");
+  ASSERT_EQ(all.size(), 2u);
+  EXPECT_EQ(all[0].job_id, "17_3");
+  EXPECT_EQ(all[0].ended_ns, 2000);
+  EXPECT_EQ(all[0].scheduler_state, "TIMEOUT");
+  EXPECT_EQ(all[0].reason, "TimeLimit");
+  EXPECT_FALSE(all[0].cancel_requested);
 }
 
 TEST_F(JobStoreTest, ReopenKeepsEverything) {
@@ -266,17 +313,17 @@ TEST_F(JobStoreTest, NewerSchemaVersionIsRefused) {
   Open().reset();
   {
     sqlite::Database db(path_);
-    db.Exec("PRAGMA user_version = 5");
+    db.Exec("PRAGMA user_version = 6");
   }
   try {
     Open();
-    FAIL() << "a version 5 database was opened";
+    FAIL() << "a version 6 database was opened";
   } catch (const StoreError& e) {
     const std::string message = e.what();
+    EXPECT_TRUE(Contains(message, "version 6")) << message;
     EXPECT_TRUE(Contains(message, "version 5")) << message;
-    EXPECT_TRUE(Contains(message, "version 4")) << message;
   }
-  EXPECT_EQ(RawQuery(path_, "PRAGMA user_version"), "5");  // left untouched
+  EXPECT_EQ(RawQuery(path_, "PRAGMA user_version"), "6");  // left untouched
 }
 
 TEST_F(JobStoreTest, FileThatIsNotADatabaseIsAStoreError) {

@@ -184,8 +184,15 @@ TEST_F(StudyManagerTest, EveryPointAndReplicaRunsAndTheStoredResultsEqualARecomp
   EXPECT_EQ(cells.size(), 4u);
   EXPECT_EQ(done.finish_time().seconds() * 1'000'000'000 + done.finish_time().nanos(), last_end);
 
-  // Stored as the runs ended: every point from both of its replicas.
-  const auto stored = manager_->store().GetStudyPointResults(submitted.id());
+  // Stored as the runs ended: every point from both of its replicas. A run's point is refreshed
+  // just after its final state is recorded, so the last refresh may trail the study's state.
+  auto stored = manager_->store().GetStudyPointResults(submitted.id());
+  for (const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(30);
+       std::chrono::steady_clock::now() < deadline;
+       stored = manager_->store().GetStudyPointResults(submitted.id())) {
+    if (stored.size() == 2 && stored[0].succeeded == 2 && stored[1].succeeded == 2) break;
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
   ASSERT_EQ(stored.size(), 2u);
   for (const auto& point : stored) {
     EXPECT_EQ(point.succeeded, 2);

@@ -154,7 +154,7 @@ TEST_F(StudyStoreTest, MigrationFromVersion3KeepsRunsAndAddsStudies) {
   CreateVersion3Database(path_, old);
   {
     auto store = Open();
-    EXPECT_EQ(store->schema_version(), 4);
+    EXPECT_EQ(store->schema_version(), JobStore::kSchemaVersion);
     const auto run = store->GetRun("old-run");
     ASSERT_TRUE(run.has_value());
     EXPECT_EQ(run->owner(), "bob");
@@ -171,9 +171,9 @@ TEST_F(StudyStoreTest, MigrationFromVersion3KeepsRunsAndAddsStudies) {
     query.study_id.reset();
     EXPECT_EQ(store->ListRuns(query, nullptr).size(), 3u);
   }
-  // Reopening a v4 database migrates nothing again.
+  // Reopening the migrated database migrates nothing again.
   auto store = Open();
-  EXPECT_EQ(store->schema_version(), 4);
+  EXPECT_EQ(store->schema_version(), JobStore::kSchemaVersion);
   EXPECT_EQ(RawQuery(path_, "SELECT count(*) FROM studies"), "1");
   EXPECT_EQ(RawQuery(path_, "SELECT count(*) FROM study_points"), "2");
 }

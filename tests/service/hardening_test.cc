@@ -1157,7 +1157,7 @@ TEST_F(Hardening, TheOperatorLogHasALinePerLifecycleEvent) {
            "run " + quick.id() + " (owner local) started: N = 200",
            "run " + quick.id() + " checkpointed at step 100",
            "run " + quick.id() + " finished SUCCEEDED at step 400",
-           "run " + cancelled.id() + ": cancel requested by local (running)",
+           "run " + cancelled.id() + ": cancel requested by local (with the local executor)",
            "(cancelled by local)",
            "run " + resumed.id() +
                " (owner local) was running when granqd stopped: queued to resume",

@@ -1,4 +1,5 @@
-// granq-sim as a user runs it: a real child process, its files and exit codes.
+// granq-sim as a user runs it: a real child process, its files and exit codes; and as a Slurm
+// job runs it for granqd (--worker), through its run journal.
 #include <gtest/gtest.h>
 #include <signal.h>
 #include <sys/wait.h>
@@ -8,9 +9,11 @@
 #include <array>
 #include <chrono>
 #include <cmath>
+#include <cstdio>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <map>
 #include <sstream>
 #include <string>
 #include <thread>
@@ -22,6 +25,8 @@
 #include "granq/run_driver.h"
 #include "granq/simulation.h"
 #include "spec/convert.h"
+#include "wire/journal.h"
+#include "wire/records.h"
 #include "wire/spec_json.h"
 
 namespace {
@@ -188,6 +193,34 @@ TEST_F(GranqSim, RefusesToOverwriteARunWithoutResume) {
   EXPECT_EQ(CountLines(dir_ / "run" / "telemetry.csv"), 1 + 2);
 }
 
+// --kernels portable runs what a CPU without AVX-512 runs; a checkpoint written under one value
+// resumes under the other (here the spec given again with a later stop). Any other value is a
+// bad command line.
+TEST_F(GranqSim, KernelsOptionTakesAutoOrPortableAndCheckpointsResumeAcrossThem) {
+  const char* json = R"({"particles": 200, "packingFraction": 0.15, "charge": 0.6,
+      "restitution": 0.9, "seed": 5, "stop": {"steps": %d},
+      "output": {"telemetryEvery": 50, "rdfEvery": 0, "snapshotEvery": 0}})";
+  char text[512];
+  std::snprintf(text, sizeof text, json, 300);
+  const fs::path first = WriteSpec("first.json", text);
+  std::snprintf(text, sizeof text, json, 600);
+  const fs::path longer = WriteSpec("longer.json", text);
+  const fs::path out = dir_ / "run";
+  ASSERT_EQ(Run({first.string(), "--out", out.string(), "--kernels", "portable", "--quiet"}), 0)
+      << Stderr();
+  EXPECT_NE(Stdout().find("kernels: portable"), std::string::npos) << Stdout();
+  ASSERT_EQ(Run({longer.string(), "--resume", out.string(), "--kernels", "auto", "--quiet"}), 0)
+      << Stderr();
+  EXPECT_EQ(Stdout().find("kernels: portable"), std::string::npos) << Stdout();
+  EXPECT_NE(Stdout().find("finished at step 600"), std::string::npos) << Stdout();
+  EXPECT_EQ(CountLines(out / "telemetry.csv"), 1 + 13);
+
+  EXPECT_EQ(Run({first.string(), "--out", (dir_ / "bad").string(), "--kernels", "bogus"}), 2);
+  EXPECT_NE(Stderr().find("--kernels"), std::string::npos) << Stderr();
+  EXPECT_NE(Stderr().find("bogus"), std::string::npos) << Stderr();
+  EXPECT_FALSE(fs::exists(dir_ / "bad"));
+}
+
 // Reads a --forces file: "id fx fy fz" per line.
 std::vector<std::array<double, 4>> ReadForces(const fs::path& path) {
   std::ifstream in(path);
@@ -247,6 +280,342 @@ TEST_F(GranqSim, ForcesOfAGeneratedGasAreTheEnginesInitialForcesAndSumToZero) {
   const double rms = std::sqrt(squares / 150);
   EXPECT_GT(rms, 0.01);
   for (double s : sum) EXPECT_LT(std::abs(s), 1e-10 * rms * 150);
+}
+
+// ---- granq-sim --worker: the run journal -------------------------------------------------------
+
+using granq::v1::JournalEnd;
+using granq::v1::JournalRecord;
+
+// Every record of DIR/attempt-K/journal.bin.
+std::vector<JournalRecord> ReadJournal(const fs::path& attempt) {
+  granq::wire::JournalReader reader(attempt / "journal.bin");
+  return reader.Poll();
+}
+
+std::vector<granq::v1::TelemetrySample> TelemetryOf(const std::vector<JournalRecord>& records) {
+  std::vector<granq::v1::TelemetrySample> samples;
+  for (const auto& r : records) {
+    if (r.has_telemetry()) samples.push_back(r.telemetry());
+  }
+  return samples;
+}
+
+// Bit for bit: protobuf writes a double's 8 bytes as they are.
+void ExpectSameSamples(const std::vector<granq::v1::TelemetrySample>& a,
+                       const std::vector<granq::v1::TelemetrySample>& b) {
+  ASSERT_EQ(a.size(), b.size());
+  for (size_t i = 0; i < a.size(); ++i) {
+    ASSERT_EQ(a[i].SerializeAsString(), b[i].SerializeAsString()) << "sample " << i;
+  }
+}
+
+// The spec as granqd writes it for a job: its defaults spelled out.
+void WriteWorkerSpec(const fs::path& dir, const std::string& json) {
+  granq::v1::RunSpec spec;
+  std::string error;
+  ASSERT_TRUE(granq::wire::ParseRunSpecJson(json, &spec, &error)) << error;
+  fs::create_directories(dir);
+  granq::WriteFileAtomically(dir / "spec.json",
+                             granq::wire::RunSpecToJson(granq::spec::ApplyDefaults(spec)));
+}
+
+// Follows the journal of a running worker until `done` holds for the records so far, or the
+// worker has exited, or a generous deadline passes. Returns whether `done` held.
+template <typename Done>
+bool FollowUntil(const fs::path& attempt, pid_t pid, Done done) {
+  granq::wire::JournalReader reader(attempt / "journal.bin");
+  std::vector<JournalRecord> records;
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(120);
+  while (std::chrono::steady_clock::now() < deadline) {
+    const auto more = reader.Poll();
+    records.insert(records.end(), more.begin(), more.end());
+    if (done(records)) return true;
+    int status = 0;
+    if (::waitpid(pid, &status, WNOHANG) == pid) {
+      ADD_FAILURE() << "the worker exited before the signal; make the run longer";
+      return false;
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  ADD_FAILURE() << "no such record within 120 s";
+  return false;
+}
+
+constexpr char kWorkerSpec[] = R"({
+  "name": "worker-test", "particles": 200, "packingFraction": 0.15, "charge": 0.6,
+  "restitution": 0.9, "seed": 5, "stop": {"steps": 400},
+  "output": {"telemetryEvery": 10, "rdfEvery": 50, "rdfBins": 30, "snapshotEvery": 100,
+             "checkpointEvery": 100}
+})";
+
+// Long enough that a signal sent after the first checkpoint comes well before the end.
+constexpr char kLongWorkerSpec[] = R"({
+  "particles": 300, "packingFraction": 0.15, "charge": 0.6, "restitution": 0.9, "seed": 9,
+  "stop": {"steps": 200000},
+  "output": {"telemetryEvery": 100, "rdfEvery": 1000, "snapshotEvery": 50000,
+             "checkpointEvery": 2000}
+})";
+
+TEST_F(GranqSim, WorkerJournalsEveryOutputAsTheOutRunWritesIt) {
+  const fs::path worker = dir_ / "worker", out = dir_ / "out";
+  WriteWorkerSpec(worker, kWorkerSpec);
+  ASSERT_EQ(Run({"--worker", worker.string(), "--threads", "1"}), 0) << Stderr();
+  const fs::path spec = WriteSpec("spec.json", kWorkerSpec);
+  ASSERT_EQ(Run({spec.string(), "--out", out.string(), "--threads", "1", "--quiet"}), 0)
+      << Stderr();
+
+  const fs::path attempt = worker / "attempt-0";
+  const auto records = ReadJournal(attempt);
+  ASSERT_GE(records.size(), 2u);
+  ASSERT_TRUE(records.front().has_start());
+  const auto& start = records.front().start();
+  EXPECT_EQ(start.attempt(), 0);
+  EXPECT_EQ(start.first_step(), 0);
+  EXPECT_EQ(start.next_seq(), 0);
+  EXPECT_EQ(start.threads(), 1);
+  EXPECT_FALSE(start.host().empty());
+  EXPECT_FALSE(start.cpu().empty());
+  EXPECT_EQ(start.coulomb().method(), "minimum_image");
+  ASSERT_TRUE(records.back().has_end());
+  EXPECT_EQ(records.back().end().outcome(), JournalEnd::COMPLETED);
+  EXPECT_EQ(records.back().end().step(), 400);
+
+  // Telemetry: seq 0 .. n-1, bit for bit the rows of telemetry.csv (%.17g, an exact round trip).
+  const auto samples = TelemetryOf(records);
+  std::vector<granq::v1::TelemetrySample> csv;
+  for (const auto& s : granq::ParseTelemetryCsv(granq::ReadFile(out / "telemetry.csv"))) {
+    csv.push_back(granq::wire::ToProto(s));
+  }
+  ASSERT_EQ(samples.size(), 41u);
+  for (size_t i = 0; i < samples.size(); ++i) EXPECT_EQ(samples[i].seq(), static_cast<int64_t>(i));
+  ExpectSameSamples(samples, csv);
+
+  std::vector<int64_t> rdf_steps, snapshot_steps, checkpoint_steps;
+  const granq::v1::RadialDistribution* last_rdf = nullptr;
+  std::map<int64_t, double> time_of_step;
+  for (const auto& r : records) {
+    if (r.has_telemetry()) time_of_step[r.telemetry().step()] = r.telemetry().time();
+    if (r.has_rdf()) {
+      rdf_steps.push_back(r.rdf().step());
+      last_rdf = &r.rdf();
+    }
+    if (r.has_snapshot()) {
+      // Verified by size and SHA-256, and the same bytes as granq-sim --out's file.
+      const auto& s = r.snapshot();
+      snapshot_steps.push_back(s.step());
+      EXPECT_EQ(s.particles(), 200);
+      const std::string xyz = granq::wire::ReadJournalFile(attempt, s);
+      EXPECT_EQ(xyz, granq::ReadFile(out / s.path())) << s.path();
+      EXPECT_EQ(granq::ToExtendedXyz(granq::wire::ReadJournalSnapshot(attempt, s)), xyz);
+      EXPECT_EQ(s.time(), time_of_step.at(s.step()));
+    }
+    if (r.has_checkpoint()) {
+      const auto& c = r.checkpoint();
+      checkpoint_steps.push_back(c.step());
+      EXPECT_EQ(c.particles(), 200);
+      EXPECT_EQ(c.time(), time_of_step.at(c.step()));  // its telemetry came before it
+    }
+  }
+  EXPECT_EQ(rdf_steps, (std::vector<int64_t>{50, 100, 150, 200, 250, 300, 350, 400}));
+  ASSERT_NE(last_rdf, nullptr);
+  EXPECT_EQ(granq::RadialDistributionCsv(granq::wire::FromProto(*last_rdf)),
+            granq::ReadFile(out / "rdf.csv"));
+  EXPECT_EQ(snapshot_steps, (std::vector<int64_t>{0, 100, 200, 300, 400}));
+  EXPECT_EQ(checkpoint_steps, (std::vector<int64_t>{100, 200, 300, 400}));
+  // The newest two checkpoints are kept, and verify; the last is --out's checkpoint.
+  std::vector<std::string> kept;
+  for (const auto& r : records) {
+    if (!r.has_checkpoint()) continue;
+    if (r.checkpoint().step() >= 300) {
+      kept.push_back(granq::wire::ReadJournalFile(attempt, r.checkpoint()));
+    } else {
+      EXPECT_FALSE(fs::exists(attempt / r.checkpoint().path())) << r.checkpoint().path();
+    }
+  }
+  ASSERT_EQ(kept.size(), 2u);
+  EXPECT_EQ(kept.back(), granq::ReadFile(out / "checkpoints" / "checkpoint.bin"));
+  // An attempt is written once.
+  EXPECT_EQ(Run({"--worker", worker.string()}), 2);
+  EXPECT_NE(Stderr().find("--attempt"), std::string::npos) << Stderr();
+}
+
+// The start record names the instruction set the kernels really use: never AVX-512 with
+// --kernels portable.
+TEST_F(GranqSim, WorkerWithPortableKernelsReportsThemAsItsCpu) {
+  const fs::path worker = dir_ / "worker";
+  WriteWorkerSpec(worker, kWorkerSpec);
+  ASSERT_EQ(Run({"--worker", worker.string(), "--threads", "1", "--kernels", "portable"}), 0)
+      << Stderr();
+  const auto records = ReadJournal(worker / "attempt-0");
+  ASSERT_FALSE(records.empty());
+  ASSERT_TRUE(records.front().has_start());
+  const std::string cpu = records.front().start().cpu();
+  EXPECT_EQ(cpu.rfind("avx512", 0), std::string::npos) << cpu;
+  __builtin_cpu_init();
+  const bool avx2 = __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma") &&
+                    __builtin_cpu_supports("bmi2");
+  EXPECT_EQ(cpu.rfind(avx2 ? "avx2" : "baseline", 0), 0u) << cpu;
+  ASSERT_TRUE(records.back().has_end());
+  EXPECT_EQ(records.back().end().outcome(), JournalEnd::COMPLETED);
+}
+
+TEST_F(GranqSim, WorkerSuspendedBySigtermResumesBitIdenticallyAsTheNextAttempt) {
+  const fs::path reference = dir_ / "reference", worker = dir_ / "worker";
+  WriteWorkerSpec(reference, kLongWorkerSpec);
+  WriteWorkerSpec(worker, kLongWorkerSpec);
+  ASSERT_EQ(Run({"--worker", reference.string(), "--threads", "1"}), 0) << Stderr();
+  const auto whole = ReadJournal(reference / "attempt-0");
+
+  const fs::path first = worker / "attempt-0";
+  const pid_t pid = Start({"--worker", worker.string(), "--threads", "1"});
+  ASSERT_TRUE(FollowUntil(first, pid, [](const std::vector<JournalRecord>& records) {
+    return std::any_of(records.begin(), records.end(),
+                       [](const JournalRecord& r) { return r.has_checkpoint(); });
+  }));
+  ::kill(pid, SIGTERM);
+  ASSERT_EQ(Wait(pid), 143) << Stderr();
+  const auto suspended = ReadJournal(first);
+  ASSERT_TRUE(suspended.back().has_end());
+  EXPECT_EQ(suspended.back().end().outcome(), JournalEnd::SUSPENDED);
+  EXPECT_LT(suspended.back().end().step(), 200000);
+  // The newest checkpoint, and the samples emitted before it: what it holds.
+  const granq::v1::JournalFile* checkpoint = nullptr;
+  int64_t seq_of_checkpoint = 0, samples = 0;
+  for (const auto& r : suspended) {
+    if (r.has_telemetry()) ++samples;
+    if (r.has_checkpoint()) {
+      checkpoint = &r.checkpoint();
+      seq_of_checkpoint = samples;
+    }
+  }
+  ASSERT_NE(checkpoint, nullptr);
+  EXPECT_EQ(checkpoint->step(), suspended.back().end().step());
+  granq::WriteFileAtomically(worker / "resume.bin",
+                             granq::wire::ReadJournalFile(first, *checkpoint));
+
+  ASSERT_EQ(Run({"--worker", worker.string(), "--attempt", "1", "--threads", "1"}), 0) << Stderr();
+  const auto resumed = ReadJournal(worker / "attempt-1");
+  ASSERT_TRUE(resumed.front().has_start());
+  EXPECT_EQ(resumed.front().start().attempt(), 1);
+  EXPECT_EQ(resumed.front().start().first_step(), checkpoint->step());
+  EXPECT_EQ(resumed.front().start().next_seq(), seq_of_checkpoint);
+  ASSERT_TRUE(resumed.back().has_end());
+  EXPECT_EQ(resumed.back().end().outcome(), JournalEnd::COMPLETED);
+  EXPECT_EQ(resumed.back().end().step(), 200000);
+
+  std::vector<granq::v1::TelemetrySample> joined;
+  for (const auto& s : TelemetryOf(suspended)) {
+    if (s.seq() < resumed.front().start().next_seq()) joined.push_back(s);
+  }
+  const auto rest = TelemetryOf(resumed);
+  joined.insert(joined.end(), rest.begin(), rest.end());
+  ExpectSameSamples(joined, TelemetryOf(whole));
+  // The last snapshot too.
+  auto last_snapshot = [](const std::vector<JournalRecord>& records) {
+    granq::v1::JournalFile last;
+    for (const auto& r : records) {
+      if (r.has_snapshot()) last = r.snapshot();
+    }
+    return last;
+  };
+  EXPECT_EQ(last_snapshot(resumed).step(), 200000);
+  EXPECT_EQ(granq::wire::ReadJournalFile(worker / "attempt-1", last_snapshot(resumed)),
+            granq::wire::ReadJournalFile(reference / "attempt-0", last_snapshot(whole)));
+}
+
+TEST_F(GranqSim, WorkerCancelledBySigusr1EndsWithALastSampleAndACheckpoint) {
+  const fs::path worker = dir_ / "worker", attempt = worker / "attempt-0";
+  WriteWorkerSpec(worker, kLongWorkerSpec);
+  const pid_t pid = Start({"--worker", worker.string(), "--threads", "1"});
+  ASSERT_TRUE(FollowUntil(attempt, pid, [](const std::vector<JournalRecord>& records) {
+    return TelemetryOf(records).size() >= 3;
+  }));
+  ::kill(pid, SIGUSR1);
+  ASSERT_EQ(Wait(pid), 0) << Stderr();
+  const auto records = ReadJournal(attempt);
+  ASSERT_GE(records.size(), 4u);
+  const auto& end = records.back();
+  ASSERT_TRUE(end.has_end());
+  EXPECT_EQ(end.end().outcome(), JournalEnd::CANCELLED);
+  EXPECT_LT(end.end().step(), 200000);
+  // ..., the last sample (at the step it stopped), its checkpoint, the end.
+  const auto& checkpoint = records[records.size() - 2];
+  ASSERT_TRUE(checkpoint.has_checkpoint());
+  EXPECT_EQ(checkpoint.checkpoint().step(), end.end().step());
+  EXPECT_FALSE(granq::wire::ReadJournalFile(attempt, checkpoint.checkpoint()).empty());
+  const auto samples = TelemetryOf(records);
+  ASSERT_FALSE(samples.empty());
+  EXPECT_EQ(samples.back().step(), end.end().step());
+  for (size_t i = 0; i < samples.size(); ++i) EXPECT_EQ(samples[i].seq(), static_cast<int64_t>(i));
+}
+
+// initial.fromRun: granqd resolves the snapshot into DIR/initial.xyz, the worker starts from it.
+TEST_F(GranqSim, WorkerStartsFromInitialXyzForInitialFromRun) {
+  const fs::path earlier = dir_ / "earlier", worker = dir_ / "worker";
+  WriteWorkerSpec(earlier, kWorkerSpec);
+  ASSERT_EQ(Run({"--worker", earlier.string()}), 0) << Stderr();
+  granq::v1::JournalFile last;
+  for (const auto& r : ReadJournal(earlier / "attempt-0")) {
+    if (r.has_snapshot()) last = r.snapshot();
+  }
+  const std::string xyz = granq::wire::ReadJournalFile(earlier / "attempt-0", last);
+  const granq::Snapshot state = granq::FromExtendedXyz(xyz);
+  // The spec as granqd passes it on: fromRun kept, the box set to the snapshot's.
+  char json[512];
+  std::snprintf(json, sizeof json, R"({"particles": 200, "boxLength": %.17g, "charge": 0.6,
+      "restitution": 0.9, "seed": 6, "stop": {"steps": 20},
+      "initial": {"fromRun": {"runId": "earlier", "snapshot": -1}},
+      "output": {"telemetryEvery": 10, "snapshotEvery": 10}})",
+                state.box_length);
+  WriteWorkerSpec(worker, json);
+  // Without the state: a failure that says where it belongs.
+  EXPECT_EQ(Run({"--worker", worker.string()}), 2);
+  auto records = ReadJournal(worker / "attempt-0");
+  ASSERT_EQ(records.size(), 1u);
+  EXPECT_NE(records[0].end().error().find("initial.xyz"), std::string::npos)
+      << records[0].end().error();
+  granq::WriteFileAtomically(worker / "initial.xyz", xyz);
+  ASSERT_EQ(Run({"--worker", worker.string(), "--attempt", "1"}), 0) << Stderr();
+  records = ReadJournal(worker / "attempt-1");
+  ASSERT_TRUE(records.back().has_end());
+  EXPECT_EQ(records.back().end().outcome(), JournalEnd::COMPLETED);
+  for (const auto& r : records) {
+    if (!r.has_snapshot() || r.snapshot().step() != 0) continue;
+    const granq::Snapshot first =
+        granq::wire::ReadJournalSnapshot(worker / "attempt-1", r.snapshot());
+    EXPECT_TRUE((first.position == state.position).all());
+    EXPECT_TRUE((first.velocity == state.velocity).all());
+    return;
+  }
+  ADD_FAILURE() << "no snapshot at step 0";
+}
+
+TEST_F(GranqSim, WorkerFailuresAreTheJournalsEndRecord) {
+  // A spec that does not validate: exit 2, the problems in the end record.
+  const fs::path bad = dir_ / "bad";
+  fs::create_directories(bad);
+  std::ofstream(bad / "spec.json") << R"({"particles": 20, "packingFraction": 0.1,
+      "restitution": 1.5, "stop": {"steps": 10}})";
+  EXPECT_EQ(Run({"--worker", bad.string()}), 2);
+  auto records = ReadJournal(bad / "attempt-0");
+  ASSERT_EQ(records.size(), 1u);
+  EXPECT_EQ(records[0].end().outcome(), JournalEnd::FAILED);
+  EXPECT_NE(records[0].end().error().find("restitution"), std::string::npos)
+      << records[0].end().error();
+  // A damaged checkpoint to resume from: exit 1.
+  const fs::path damaged = dir_ / "damaged";
+  WriteWorkerSpec(damaged, kWorkerSpec);
+  granq::WriteFileAtomically(damaged / "resume.bin", "not a checkpoint");
+  EXPECT_EQ(Run({"--worker", damaged.string(), "--attempt", "2"}), 1);
+  records = ReadJournal(damaged / "attempt-2");
+  ASSERT_EQ(records.size(), 1u);
+  EXPECT_EQ(records[0].end().outcome(), JournalEnd::FAILED);
+  EXPECT_NE(records[0].end().error().find("resume.bin"), std::string::npos)
+      << records[0].end().error();
+  // --worker takes no other run's options; --attempt belongs to it.
+  EXPECT_EQ(Run({"--worker", damaged.string(), "--out", "x"}), 2);
+  EXPECT_EQ(Run({"--attempt", "1", "spec.json", "--out", "x"}), 2);
 }
 
 }  // namespace
@@ -395,6 +764,23 @@ TEST_F(GranqSimStudy, TwoJobsGiveTheSameRunsAndReportAsOne) {
 // report); the same command resumes them, and the runs end bit for bit as uninterrupted ones.
 // Three runs on two workers: the third has not started when the stop comes, and must not keep
 // granq-sim waiting for it.
+// --kernels reaches the worker processes of --jobs, as --threads does.
+TEST_F(GranqSimStudy, JobsPassTheKernelsOnToTheirWorkers) {
+  std::ofstream(dir_ / "study.json") << R"({"name": "kernels", "replicas": 1,
+    "base": {"particles": 80, "packingFraction": 0.1, "restitution": 0.85, "charge": 0.3,
+             "seed": 7, "stop": {"steps": 100}, "output": {"telemetryEvery": 50}},
+    "vary": [{"field": "charge", "values": [0.2, 0.4]}]})";
+  const fs::path out = dir_ / "portable";
+  ASSERT_EQ(Run("--study " + (dir_ / "study.json").string() + " --out " + out.string() +
+                " --jobs 2 --threads 1 --kernels portable"),
+            0)
+      << Output();
+  for (const char* point : {"0", "1"}) {
+    const std::string log = granq::ReadFile(out / "points" / point / "replica-0" / "granq-sim.log");
+    EXPECT_NE(log.find("kernels: portable"), std::string::npos) << point << ": " << log;
+  }
+}
+
 TEST_F(GranqSimStudy, InterruptedWorkersResumeBitIdentically) {
   std::ofstream(dir_ / "study.json") << R"({"name": "stop", "replicas": 3,
     "base": {"particles": 300, "packingFraction": 0.1, "restitution": 0.9, "charge": 0.3,

@@ -8,3 +8,8 @@ gtest_discover_tests(spec_test)
 add_executable(study_test study_test.cc)
 target_link_libraries(study_test PRIVATE granq_spec GTest::gtest_main granq_warnings)
 gtest_discover_tests(study_test)
+
+# Resources: their validation, the estimates of spec/resources.h and FillResources.
+add_executable(resources_test resources_test.cc)
+target_link_libraries(resources_test PRIVATE granq_spec GTest::gtest_main granq_warnings)
+gtest_discover_tests(resources_test)

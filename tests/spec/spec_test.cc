@@ -117,6 +117,7 @@ constexpr std::string_view kFullJson = R"json({
   "stop": {"time": 100, "steps": "123456789012", "temperature": 0.01},
   "output": {"telemetryEvery": 10, "rdfBins": 50, "rdfEvery": 100, "rdfWindow": 7,
              "snapshotEvery": 1000, "checkpointEvery": 2000},
+  "resources": {"cores": 2, "memoryMb": 512, "timeLimit": "3600s"},
   "initial": {
     "positions": [0.5, 0.5, 0.5, 2.5, 0.5, 0.5, 0.5, 2.5, 0.5, 2.5, 2.5, 0.5,
                   0.5, 0.5, 2.5, 2.5, 0.5, 2.5, 0.5, 2.5, 2.5, 2.5, 2.5, 2.5],
@@ -165,7 +166,10 @@ TEST(SpecJsonTest, FullSpecParsesValidatesAndConverts) {
   EXPECT_EQ(config.initial_velocities[23], 24.0);
   ASSERT_EQ(config.initial_angular_velocities.size(), 24u);
   EXPECT_EQ(config.initial_angular_velocities[0], -1.0);
-  EXPECT_EQ(config.threads, 1);
+  EXPECT_EQ(config.threads, 1);  // resources.cores is the executor's business
+  EXPECT_EQ(spec.resources().cores(), 2);
+  EXPECT_EQ(spec.resources().memory_mb(), 512);
+  EXPECT_EQ(spec.resources().time_limit().seconds(), 3600);
 }
 
 TEST(SpecJsonTest, DefaultsAreAppliedByConversion) {
@@ -253,6 +257,8 @@ TEST(SpecJsonTest, ToJsonUsesLowerCamelNamesAndRoundTrips) {
   EXPECT_NE(json.find("\"tangentialRestitution\""), std::string::npos);
   EXPECT_NE(json.find("\"telemetryEvery\""), std::string::npos);
   EXPECT_NE(json.find("\"angularVelocities\""), std::string::npos);
+  EXPECT_NE(json.find("\"memoryMb\""), std::string::npos);
+  EXPECT_NE(json.find("\"timeLimit\": \"3600s\""), std::string::npos);
   EXPECT_EQ(json.find("tangential_restitution"), std::string::npos);
   EXPECT_EQ(json.find("packingFraction"), std::string::npos);  // unset optional: omitted
   EXPECT_NE(json.find('\n'), std::string::npos);               // pretty
@@ -368,6 +374,8 @@ TEST(DeploySpecsTest, FullExampleSetsEveryFieldAndValidates) {
   EXPECT_TRUE(output.has_telemetry_every() && output.has_rdf_bins() && output.has_rdf_every() &&
               output.has_rdf_window() && output.has_snapshot_every() &&
               output.has_checkpoint_every());
+  const auto& resources = spec.resources();
+  EXPECT_TRUE(resources.has_cores() && resources.has_memory_mb() && resources.has_time_limit());
   EXPECT_EQ(spec.particles(), 8);
   EXPECT_EQ(spec.initial().positions_size(), 24);
   EXPECT_EQ(spec.initial().velocities_size(), 24);

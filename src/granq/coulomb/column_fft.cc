@@ -207,9 +207,9 @@ template <int R>
   }
 }
 
-__attribute__((target_clones("arch=x86-64-v4", "arch=x86-64-v3", "default"))) double Run(
-    const Plan& plan, const fftw_complex* in, fftw_complex* data, std::ptrdiff_t stride,
-    double* work) {
+[[gnu::always_inline]] inline double RunBody(const Plan& plan, const fftw_complex* in,
+                                             fftw_complex* data, std::ptrdiff_t stride,
+                                             double* work) {
   const int n = plan.n;
   LanesU* a_re = reinterpret_cast<LanesU*>(work);
   LanesU* a_im = a_re + n;
@@ -266,9 +266,9 @@ struct RowPlan {
   const double* w;  // W^k, k = 0..N: cos, sin (forward sign)
 };
 
-__attribute__((target_clones("arch=x86-64-v4", "arch=x86-64-v3", "default"))) void RowsForward(
-    const RowPlan& plan, const double* real, std::ptrdiff_t real_stride, fftw_complex* out,
-    std::ptrdiff_t out_stride, double* work) {
+[[gnu::always_inline]] inline void RowsForwardBody(const RowPlan& plan, const double* real,
+                                                   std::ptrdiff_t real_stride, fftw_complex* out,
+                                                   std::ptrdiff_t out_stride, double* work) {
   const int n = plan.core.n, m = 2 * n;
   LanesU* a_re = reinterpret_cast<LanesU*>(work);
   LanesU* a_im = a_re + n;
@@ -308,9 +308,9 @@ __attribute__((target_clones("arch=x86-64-v4", "arch=x86-64-v3", "default"))) vo
   }
 }
 
-__attribute__((target_clones("arch=x86-64-v4", "arch=x86-64-v3", "default"))) void RowsBackward(
-    const RowPlan& plan, const fftw_complex* in, std::ptrdiff_t in_stride, double* real,
-    std::ptrdiff_t real_stride, double* work) {
+[[gnu::always_inline]] inline void RowsBackwardBody(const RowPlan& plan, const fftw_complex* in,
+                                                    std::ptrdiff_t in_stride, double* real,
+                                                    std::ptrdiff_t real_stride, double* work) {
   const int n = plan.core.n, m = 2 * n;
   LanesU* a_re = reinterpret_cast<LanesU*>(work);
   LanesU* a_im = a_re + n;
@@ -352,6 +352,20 @@ __attribute__((target_clones("arch=x86-64-v4", "arch=x86-64-v3", "default"))) vo
   }
 }
 
+// The three transforms per instruction set (isa.h).
+GRANQ_ISA_VARIANTS(double, Run, RunBody,
+                   (const Plan& plan, const fftw_complex* in, fftw_complex* data,
+                    std::ptrdiff_t stride, double* work),
+                   (plan, in, data, stride, work))
+GRANQ_ISA_VARIANTS(void, RowsForward, RowsForwardBody,
+                   (const RowPlan& plan, const double* real, std::ptrdiff_t real_stride,
+                    fftw_complex* out, std::ptrdiff_t out_stride, double* work),
+                   (plan, real, real_stride, out, out_stride, work))
+GRANQ_ISA_VARIANTS(void, RowsBackward, RowsBackwardBody,
+                   (const RowPlan& plan, const fftw_complex* in, std::ptrdiff_t in_stride,
+                    double* real, std::ptrdiff_t real_stride, double* work),
+                   (plan, in, in_stride, real, real_stride, work))
+
 }  // namespace
 
 bool ColumnFft::Supported(int n) {
@@ -362,7 +376,7 @@ bool ColumnFft::Supported(int n) {
   return n == 1;
 }
 
-ColumnFft::ColumnFft(int n, int sign) : n_(n), sign_(sign < 0 ? -1 : 1) {
+ColumnFft::ColumnFft(int n, int sign, IsaLevel isa) : n_(n), sign_(sign < 0 ? -1 : 1), isa_(isa) {
   if (!Supported(n)) throw Error("ColumnFft: the length must be a product of 2, 3, 5 and 7");
   int rest = n;
   for (int f : {4, 2, 3, 5, 7}) {
@@ -388,7 +402,7 @@ ColumnFft::ColumnFft(int n, int sign) : n_(n), sign_(sign < 0 ? -1 : 1) {
 }
 
 void ColumnFft::Execute(fftw_complex* data, std::ptrdiff_t stride, double* work) const {
-  Run(StagesPlan(n_, sign_, radix_, twiddle_), data, data, stride, work);
+  Run(StagesPlan(n_, sign_, radix_, twiddle_), data, data, stride, work, isa_);
 }
 
 void ColumnFft::ExecuteDerivative(const fftw_complex* in, fftw_complex* out, std::ptrdiff_t stride,
@@ -397,7 +411,7 @@ void ColumnFft::ExecuteDerivative(const fftw_complex* in, fftw_complex* out, std
   Plan plan = StagesPlan(n_, sign_, radix_, twiddle_);
   plan.k_element = k_element;
   plan.k_column = k_element != nullptr ? nullptr : k_column;
-  Run(plan, in, out, stride, work);
+  Run(plan, in, out, stride, work, isa_);
 }
 
 double ColumnFft::ExecuteInfluence(fftw_complex* data, std::ptrdiff_t stride, const double* g,
@@ -407,19 +421,19 @@ double ColumnFft::ExecuteInfluence(fftw_complex* data, std::ptrdiff_t stride, co
   plan.g = g;
   plan.g_stride = g_stride;
   plan.weight = weight;
-  return Run(plan, data, data, stride, work);
+  return Run(plan, data, data, stride, work, isa_);
 }
 
 }  // namespace granq::fft
 
 namespace granq::fft {
 
-RowFft::RowFft(int m) : m_(m) {
+RowFft::RowFft(int m, IsaLevel isa) : m_(m), isa_(isa) {
   if (m % 2 != 0 || !ColumnFft::Supported(m / 2)) {
     throw Error("RowFft: the length must be even, its half a product of 2, 3, 5 and 7");
   }
-  forward_ = ColumnFft(m / 2, -1);
-  backward_ = ColumnFft(m / 2, +1);
+  forward_ = ColumnFft(m / 2, -1, isa);
+  backward_ = ColumnFft(m / 2, +1, isa);
   for (int k = 0; k <= m / 2; ++k) {
     const double angle = -2.0 * std::numbers::pi * k / m;  // W^k, forward sign
     w_.push_back(std::cos(angle));
@@ -432,7 +446,7 @@ void RowFft::Forward(const double* real, std::ptrdiff_t real_stride, fftw_comple
   const RowPlan plan{
       .core = StagesPlan(forward_.n_, forward_.sign_, forward_.radix_, forward_.twiddle_),
       .w = w_.data()};
-  RowsForward(plan, real, real_stride, out, out_stride, work);
+  RowsForward(plan, real, real_stride, out, out_stride, work, isa_);
 }
 
 void RowFft::Backward(const fftw_complex* in, std::ptrdiff_t in_stride, double* real,
@@ -440,7 +454,7 @@ void RowFft::Backward(const fftw_complex* in, std::ptrdiff_t in_stride, double* 
   const RowPlan plan{
       .core = StagesPlan(backward_.n_, backward_.sign_, backward_.radix_, backward_.twiddle_),
       .w = w_.data()};
-  RowsBackward(plan, in, in_stride, real, real_stride, work);
+  RowsBackward(plan, in, in_stride, real, real_stride, work, isa_);
 }
 
 }  // namespace granq::fft

@@ -7,13 +7,15 @@
 // slower than FFTW_MEASURE's and MEASURE is not reproducible between processes.
 //
 // Determinism: a fixed sequence of IEEE operations per lane, no FMA contraction (engine
-// flags), compiled for AVX-512, AVX2 and baseline x86-64 (target_clones) with identical results.
+// flags), compiled for AVX-512, AVX2 and baseline x86-64 (isa.h) with identical results.
 #pragma once
 
 #include <fftw3.h>
 
 #include <cstddef>
 #include <vector>
+
+#include "granq/coulomb/isa.h"
 
 namespace granq::fft {
 
@@ -26,8 +28,8 @@ class ColumnFft {
 
   ColumnFft() = default;
   // Unnormalised DFTs of length n: out_k = sum_t in_t exp(sign 2 pi i t k / n), sign -1 (FFTW's
-  // forward) or +1 (backward). Throws Error if n is not Supported.
-  ColumnFft(int n, int sign);
+  // forward) or +1 (backward), compiled for `isa`. Throws Error if n is not Supported.
+  ColumnFft(int n, int sign, IsaLevel isa = CpuIsaLevel());
 
   // In place on kColumns adjacent columns: element t of column c is data[t * stride + c].
   // `work` holds work_doubles() doubles.
@@ -49,6 +51,7 @@ class ColumnFft {
   friend class RowFft;
   int n_ = 0;
   int sign_ = -1;
+  IsaLevel isa_ = IsaLevel::kBaseline;
   std::vector<int> radix_;       // stages, in order
   std::vector<double> twiddle_;  // per stage, p = 0..m-1, u = 1..r-1: cos, sin
 };
@@ -58,7 +61,7 @@ class ColumnFft {
 class RowFft {
  public:
   RowFft() = default;
-  explicit RowFft(int m);
+  explicit RowFft(int m, IsaLevel isa = CpuIsaLevel());
 
   // Rows l = 0..7 of m reals at real + l real_stride (8 doubles past m readable) to m/2 + 1
   // complex at out + l out_stride (room for whole blocks of four).
@@ -75,6 +78,7 @@ class RowFft {
  private:
   ColumnFft forward_, backward_;  // length m / 2
   int m_ = 0;
+  IsaLevel isa_ = IsaLevel::kBaseline;
   std::vector<double> w_;  // exp(-2 pi i k / m), k = 0..m/2: cos, sin
 };
 

@@ -34,19 +34,21 @@ std::unique_ptr<CoulombSolver> MakeCoulombSolver(const SimulationConfig& config,
   if (config.charge == 0.0) return std::make_unique<NoCoulomb>();
   switch (config.coulomb_method) {
     case CoulombMethod::kMinimumImage:
-      return std::make_unique<MinimumImageCoulomb>(box, config.charge, config.particles,
-                                                   config.threads);
+      return std::make_unique<MinimumImageCoulomb>(
+          box, config.charge, config.particles, config.threads,
+          config.kernels == Kernels::kPortable ? MinimumImageCoulomb::Kernel::kPortable
+                                               : MinimumImageCoulomb::Kernel::kAuto);
     case CoulombMethod::kEwald: {
       const double scale = CoulombForceScale(config, box);
       return std::make_unique<EwaldCoulomb>(
           box, Eigen::ArrayXd::Constant(config.particles, config.charge),
-          config.coulomb_accuracy * scale, scale, config.threads);
+          config.coulomb_accuracy * scale, scale, config.threads, config.kernels);
     }
     case CoulombMethod::kPppm: {
       const double scale = CoulombForceScale(config, box);
       return std::make_unique<PppmCoulomb>(
           box, Eigen::ArrayXd::Constant(config.particles, config.charge),
-          config.coulomb_accuracy * scale, scale, config.threads);
+          config.coulomb_accuracy * scale, scale, config.threads, config.kernels);
     }
   }
   throw ConfigError("coulomb.method: unknown method");

@@ -45,7 +45,8 @@ class NoCoulomb final : public CoulombSolver {
 // tuning grows as sqrt(T0 / T) while a gas cools.
 double CoulombForceScale(const SimulationConfig& config, const PeriodicBox& box);
 
-// Picks the solver of config.coulomb_method (NoCoulomb when the charge is zero).
+// Picks the solver of config.coulomb_method (NoCoulomb when the charge is zero), with the
+// kernels of config.kernels.
 // Throws ConfigError for a method this build cannot run.
 std::unique_ptr<CoulombSolver> MakeCoulombSolver(const SimulationConfig& config,
                                                  const PeriodicBox& box);

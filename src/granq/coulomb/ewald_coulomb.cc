@@ -113,12 +113,13 @@ constexpr Eigen::Index kMaxSfBlocks = 32;
 // Partial-sum lanes of the structure factors: fixed, whatever the vector width.
 constexpr int kLanes = 8;
 
-#define GRANQ_CLONES __attribute__((target_clones("arch=x86-64-v4", "arch=x86-64-v3", "default")))
+// The kernels below are compiled per instruction set (isa.h: GRANQ_ISA_VARIANTS at the end).
+#define GRANQ_BODY [[gnu::always_inline]] inline
 
 // Columns 0..n_max of cos / sin (m k1 x_i) (leading dimension ld) for particles [i0, i1): libm
 // for m = 1, then the angle-addition recurrence column by column (vectorised over particles).
-GRANQ_CLONES void PhaseTables(Eigen::Index i0, Eigen::Index i1, Eigen::Index ld, int nm, double k1,
-                              const double* x, double* c, double* s) {
+GRANQ_BODY void PhaseTablesBody(Eigen::Index i0, Eigen::Index i1, Eigen::Index ld, int nm,
+                                double k1, const double* x, double* c, double* s) {
   for (Eigen::Index i = i0; i < i1; ++i) {
     c[i] = 1.0;
     s[i] = 0.0;
@@ -153,8 +154,8 @@ Tables TablesOf(int a, int b, const Eigen::ArrayXXd* cos, const Eigen::ArrayXXd*
 
 // (q_i) exp(i(a k1 x_i + b k1 y_i)) for i in [i0, i1) into (re[i - i0], im[i - i0]); q may be
 // null (1).
-GRANQ_CLONES void XyPhase(Eigen::Index i0, Eigen::Index i1, const Tables& t, const double* q,
-                          double* __restrict re, double* __restrict im) {
+GRANQ_BODY void XyPhaseBody(Eigen::Index i0, Eigen::Index i1, const Tables& t, const double* q,
+                            double* __restrict re, double* __restrict im) {
   const double* __restrict cx = t.cx;
   const double* __restrict sx = t.sx;
   const double* __restrict cy = t.cy;
@@ -184,9 +185,9 @@ inline double LaneSum(const double* v) {
 // out[4 c .. 4 c + 3]; xr, xi are the group's xy factors (charges included). Then
 // S(+c) = (A - B, C + D) and S(-c) = (A + B, D - C). Particle j of the block goes to lane j mod 8;
 // the lanes are added in a fixed tree.
-GRANQ_CLONES void StructureFactorSums(Eigen::Index len, int c_max, const double* __restrict xr,
-                                      const double* __restrict xi, const double* cz_table,
-                                      const double* sz_table, Eigen::Index ld, double* out) {
+GRANQ_BODY void StructureFactorSumsBody(Eigen::Index len, int c_max, const double* __restrict xr,
+                                        const double* __restrict xi, const double* cz_table,
+                                        const double* sz_table, Eigen::Index ld, double* out) {
   for (int c = 0; c <= c_max; ++c) {
     const double* __restrict cz = cz_table + c * ld;
     const double* __restrict sz = sz_table + c * ld;
@@ -218,11 +219,11 @@ GRANQ_CLONES void StructureFactorSums(Eigen::Index len, int c_max, const double*
 // indexed from i0): with the coefficients A = f (Re S+ + Re S-), B = f (Im S+ + Im S-),
 // C = f (Re S+ - Re S-), D = f (Im S+ - Im S-), g+ + g- = cz (xi A - xr B) + sz (xr C + xi D)
 // (times a, b for x, y) and g+ - g- = cz (xi C - xr D) + sz (xr A + xi B) (times c for z).
-GRANQ_CLONES void ForceBlock(Eigen::Index i0, Eigen::Index i1, Eigen::Index n, int c_max,
-                             const double* __restrict xr, const double* __restrict xi,
-                             const double* cz_table, const double* sz_table, const double* ca,
-                             const double* cb, const double* cc, const double* cd,
-                             double* __restrict g, double* __restrict fz) {
+GRANQ_BODY void ForceBlockBody(Eigen::Index i0, Eigen::Index i1, Eigen::Index n, int c_max,
+                               const double* __restrict xr, const double* __restrict xi,
+                               const double* cz_table, const double* sz_table, const double* ca,
+                               const double* cb, const double* cc, const double* cd,
+                               double* __restrict g, double* __restrict fz) {
   const Eigen::Index len = i1 - i0;
   for (int c = 0; c <= c_max; ++c) {
     const double* __restrict cz = cz_table + c * n + i0;
@@ -237,11 +238,37 @@ GRANQ_CLONES void ForceBlock(Eigen::Index i0, Eigen::Index i1, Eigen::Index n, i
   }
 }
 
+#undef GRANQ_BODY
+GRANQ_ISA_VARIANTS(void, PhaseTables, PhaseTablesBody,
+                   (Eigen::Index i0, Eigen::Index i1, Eigen::Index ld, int nm, double k1,
+                    const double* x, double* c, double* s),
+                   (i0, i1, ld, nm, k1, x, c, s))
+GRANQ_ISA_VARIANTS(void, XyPhase, XyPhaseBody,
+                   (Eigen::Index i0, Eigen::Index i1, const Tables& t, const double* q,
+                    double* __restrict re, double* __restrict im),
+                   (i0, i1, t, q, re, im))
+GRANQ_ISA_VARIANTS(void, StructureFactorSums, StructureFactorSumsBody,
+                   (Eigen::Index len, int c_max, const double* __restrict xr,
+                    const double* __restrict xi, const double* cz_table, const double* sz_table,
+                    Eigen::Index ld, double* out),
+                   (len, c_max, xr, xi, cz_table, sz_table, ld, out))
+GRANQ_ISA_VARIANTS(void, ForceBlock, ForceBlockBody,
+                   (Eigen::Index i0, Eigen::Index i1, Eigen::Index n, int c_max,
+                    const double* __restrict xr, const double* __restrict xi,
+                    const double* cz_table, const double* sz_table, const double* ca,
+                    const double* cb, const double* cc, const double* cd, double* __restrict g,
+                    double* __restrict fz),
+                   (i0, i1, n, c_max, xr, xi, cz_table, sz_table, ca, cb, cc, cd, g, fz))
+
 }  // namespace
 
 EwaldCoulomb::EwaldCoulomb(const PeriodicBox& box, Eigen::ArrayXd charges, double rms_force_error,
-                           double force_scale, int threads)
-    : box_(box), charge_(std::move(charges)), threads_(std::max(1, threads)) {
+                           double force_scale, int threads, Kernels kernels)
+    : box_(box),
+      charge_(std::move(charges)),
+      threads_(std::max(1, threads)),
+      kernels_(kernels),
+      isa_(KernelIsaLevel(kernels)) {
   sum_q2_ = charge_.square().sum();
   total_charge_ = charge_.sum();
   Configure(TuneEwald(sum_q2_, charge_.size(), box_.length, rms_force_error));
@@ -253,8 +280,12 @@ EwaldCoulomb::EwaldCoulomb(const PeriodicBox& box, Eigen::ArrayXd charges, doubl
 }
 
 EwaldCoulomb::EwaldCoulomb(const PeriodicBox& box, Eigen::ArrayXd charges,
-                           const EwaldParameters& parameters, int threads)
-    : box_(box), charge_(std::move(charges)), threads_(std::max(1, threads)) {
+                           const EwaldParameters& parameters, int threads, Kernels kernels)
+    : box_(box),
+      charge_(std::move(charges)),
+      threads_(std::max(1, threads)),
+      kernels_(kernels),
+      isa_(KernelIsaLevel(kernels)) {
   sum_q2_ = charge_.square().sum();
   total_charge_ = charge_.sum();
   Configure(parameters);
@@ -267,8 +298,8 @@ void EwaldCoulomb::Configure(const EwaldParameters& parameters) {
   }
   parameters_ = parameters;
   const Eigen::Index n = charge_.size();
-  real_space_ =
-      std::make_unique<EwaldRealSpace>(box_, n, parameters.alpha, parameters.cutoff, threads_);
+  real_space_ = std::make_unique<EwaldRealSpace>(box_, n, parameters.alpha, parameters.cutoff,
+                                                 threads_, RealSpaceKernel(kernels_));
   const int nm = parameters.n_max;
   const double two_pi_over_l = 2.0 * std::numbers::pi / box_.length;
   const double alpha2 = parameters.alpha * parameters.alpha;
@@ -331,14 +362,14 @@ double EwaldCoulomb::ComputeForces(const Eigen::ArrayX3d& position, Eigen::Array
       const Eigen::Index i0 = blk * sf_block_, i1 = std::min(n, i0 + sf_block_);
       for (int axis = 0; axis < 3; ++axis) {
         PhaseTables(i0, i1, n, nm, two_pi_over_l, position.col(axis).data(), cos_[axis].data(),
-                    sin_[axis].data());
+                    sin_[axis].data(), isa_);
       }
       double* out = sf_partial_.data() + 4 * static_cast<size_t>(blk) * entries;
       for (const KGroup& k : groups_) {
         const Tables t = TablesOf(k.a, k.b, cos_, sin_);
-        XyPhase(i0, i1, t, q, xy, xy + sf_block_);
+        XyPhase(i0, i1, t, q, xy, xy + sf_block_, isa_);
         StructureFactorSums(i1 - i0, k.c_max, xy, xy + sf_block_, cos_[2].data() + i0,
-                            sin_[2].data() + i0, n, out + 4 * k.first);
+                            sin_[2].data() + i0, n, out + 4 * k.first, isa_);
       }
     }
     // S(k) from the block shares in block order, the force coefficients and the energy terms.
@@ -380,11 +411,11 @@ double EwaldCoulomb::ComputeForces(const Eigen::ArrayX3d& position, Eigen::Array
       std::fill(fx, fx + 3 * kForceBlock, 0.0);
       for (const KGroup& k : groups_) {
         const Tables t = TablesOf(k.a, k.b, cos_, sin_);
-        XyPhase(i0, i1, t, nullptr, xr, xi);
+        XyPhase(i0, i1, t, nullptr, xr, xi, isa_);
         std::fill(g, g + len, 0.0);
         ForceBlock(i0, i1, n, k.c_max, xr, xi, cos_[2].data(), sin_[2].data(),
                    coef_a_.data() + k.first, coef_b_.data() + k.first, coef_c_.data() + k.first,
-                   coef_d_.data() + k.first, g, fz);
+                   coef_d_.data() + k.first, g, fz, isa_);
         const double a = k.a, b = k.b;
         for (Eigen::Index l = 0; l < len; ++l) {
           fx[l] += a * g[l];

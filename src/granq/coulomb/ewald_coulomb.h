@@ -25,6 +25,7 @@
 
 #include "granq/coulomb/coulomb_solver.h"
 #include "granq/coulomb/ewald_real_space.h"
+#include "granq/coulomb/isa.h"
 
 namespace granq {
 
@@ -50,11 +51,13 @@ class EwaldCoulomb final : public CoulombSolver {
   // Per-particle charges (the engine passes N equal charges), tuned so that the estimated RMS
   // force error is below `rms_force_error` (absolute, charge^2 / length^2); `force_scale` is the
   // RMS force the relative error is reported against.
+  // `kernels`: SimulationConfig::kernels (the real-space kernel and the instruction set of the
+  // reciprocal sums).
   EwaldCoulomb(const PeriodicBox& box, Eigen::ArrayXd charges, double rms_force_error,
-               double force_scale, int threads);
+               double force_scale, int threads, Kernels kernels = Kernels::kAuto);
   // Fixed parameters (reference sums in tests).
   EwaldCoulomb(const PeriodicBox& box, Eigen::ArrayXd charges, const EwaldParameters& parameters,
-               int threads);
+               int threads, Kernels kernels = Kernels::kAuto);
 
   double ComputeForces(const Eigen::ArrayX3d& position, Eigen::ArrayX3d& force) override;
   CoulombParameters Parameters() const override;
@@ -65,6 +68,8 @@ class EwaldCoulomb final : public CoulombSolver {
   PeriodicBox box_;
   Eigen::ArrayXd charge_;
   int threads_;
+  Kernels kernels_;
+  IsaLevel isa_;  // of the reciprocal sums
   double sum_q2_, total_charge_;
   EwaldParameters parameters_;
   double estimated_error_ = 0.0;  // relative

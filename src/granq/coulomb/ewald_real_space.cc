@@ -184,9 +184,10 @@ namespace {
 
 using WorkFn = void (*)(const Context&, int, PairBuffer&);
 
-WorkFn SelectWork() {
+// The best loops the CPU has; below AVX-512 unless `avx512`.
+WorkFn SelectWork(bool avx512) {
   __builtin_cpu_init();
-  if (__builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512dq") &&
+  if (avx512 && __builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512dq") &&
       __builtin_cpu_supports("avx512bw") && __builtin_cpu_supports("avx512vl")) {
     return isa_v4::Work;
   }
@@ -472,8 +473,10 @@ EwaldRealSpace::EwaldRealSpace(const PeriodicBox& box, Eigen::Index particles, d
     b.chunk_mask.assign(kBufferSize / kLanes + 1, 0);
     b.segment_mask.assign(kListCapacity / kLanes + kMaxSegments + 1, 0);
   }
-  avx512_all_pairs_ = m_ == 1 && kernel != AllPairsKernel::kPortable && all_pairs::CpuHasAvx512();
+  avx512_all_pairs_ = m_ == 1 && kernel != AllPairsKernel::kPortable &&
+                      kernel != AllPairsKernel::kNoAvx512 && all_pairs::CpuHasAvx512();
   portable_cells_ = kernel == AllPairsKernel::kPortable;
+  no_avx512_ = kernel == AllPairsKernel::kNoAvx512;
   if (avx512_all_pairs_) {
     // Row i has N - 1 - i pairs: chunks of about equal pair counts, at multiples of the row block.
     const int np = static_cast<int>(particles);
@@ -570,8 +573,9 @@ double EwaldRealSpace::AddForces(const Eigen::ArrayX3d& position, const Eigen::A
   if (avx512_all_pairs_) return AllPairsAvx512(position, charge, force, tasks);
   const int n = static_cast<int>(position.rows());
   Sort(position, charge);
-  static const WorkFn best = SelectWork();
-  const WorkFn work = portable_cells_ ? isa_default::Work : best;
+  static const WorkFn best = SelectWork(true);
+  static const WorkFn below_avx512 = SelectWork(false);
+  const WorkFn work = portable_cells_ ? isa_default::Work : no_avx512_ ? below_avx512 : best;
   const Context k{.x = sx_.data(),
                   .y = sy_.data(),
                   .z = sz_.data(),

@@ -34,6 +34,7 @@
 #include <cstdint>
 #include <vector>
 
+#include "granq/config.h"
 #include "granq/periodic_box.h"
 
 namespace granq {
@@ -67,8 +68,10 @@ class EwaldRealSpace {
   // kPortable is the packed scalar loop of the cell path, every pair from both ends. The two
   // differ in the last bits only. Asking for kAvx512 without the CPU support throws. With cells,
   // kPortable runs the baseline x86-64 loops in place of the best the CPU has (for tests: every
-  // variant of the cell path gives the same bits).
-  enum class AllPairsKernel { kAuto, kAvx512, kPortable };
+  // variant of the cell path gives the same bits). kNoAvx512 is what a CPU without AVX-512 runs
+  // (SimulationConfig::kernels = kPortable): the portable all-pairs loop, and the cell path's
+  // AVX2 loops where the CPU has them (else the baseline ones), also for all pairs.
+  enum class AllPairsKernel { kAuto, kAvx512, kPortable, kNoAvx512 };
 
   EwaldRealSpace(const PeriodicBox& box, Eigen::Index particles, double alpha, double cutoff,
                  int threads, AllPairsKernel kernel = AllPairsKernel::kAuto);
@@ -111,6 +114,7 @@ class EwaldRealSpace {
   int m_;      // cells per side; 1 means all pairs by minimum image
   int reach_;  // neighbour cells searched each way per axis (1..3; 0 for all pairs)
   bool portable_cells_ = false;  // the baseline loops of the cell path (AllPairsKernel::kPortable)
+  bool no_avx512_ = false;       // the best loops below AVX-512 (AllPairsKernel::kNoAvx512)
   std::vector<int> cell_start_, sorted_, slot_of_, cell_of_, cursor_;
   std::vector<int> slab_layer_;            // first z-layer of each slab, then m
   std::vector<double> sx_, sy_, sz_, sq_;  // coordinates and charges in cell order
@@ -126,5 +130,11 @@ class EwaldRealSpace {
   Eigen::ArrayXXd chunk_force_;
   std::vector<double> chunk_energy_;
 };
+
+// The real-space kernel of SimulationConfig::kernels.
+inline EwaldRealSpace::AllPairsKernel RealSpaceKernel(Kernels kernels) {
+  return kernels == Kernels::kPortable ? EwaldRealSpace::AllPairsKernel::kNoAvx512
+                                       : EwaldRealSpace::AllPairsKernel::kAuto;
+}
 
 }  // namespace granq

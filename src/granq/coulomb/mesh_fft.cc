@@ -24,8 +24,9 @@ MeshLayout MeshLayout::Of(int mesh) {
   return l;
 }
 
-std::unique_ptr<MeshFft> MakeMeshFft(const MeshLayout& layout, double* real, int threads) {
-  if (OwnMeshFft::Supports(layout.m)) return std::make_unique<OwnMeshFft>(layout, threads);
+std::unique_ptr<MeshFft> MakeMeshFft(const MeshLayout& layout, double* real, int threads,
+                                     IsaLevel isa) {
+  if (OwnMeshFft::Supports(layout.m)) return std::make_unique<OwnMeshFft>(layout, threads, isa);
   return std::make_unique<FftwMeshFft>(layout, real, threads);
 }
 

@@ -15,6 +15,8 @@
 #include <cstddef>
 #include <memory>
 
+#include "granq/coulomb/isa.h"
+
 namespace granq {
 
 // The meshes: M x M x M real arrays, x slowest, and the r2c half spectrum M x M x (M/2 + 1), with
@@ -72,6 +74,8 @@ class MeshFft {
 // `real`: a real mesh of the layout from fftw_malloc, for the FFTW plans, which then run on every
 // mesh passed to Forward and Backward: those must share its alignment (any fftw::RealBuffer of
 // layout.real_size() does). `threads`: the team size, also of an enclosing region for `tasks`.
-std::unique_ptr<MeshFft> MakeMeshFft(const MeshLayout& layout, double* real, int threads);
+// `isa`: the instruction set of the own transforms (isa.h; FFTW picks its own codelets).
+std::unique_ptr<MeshFft> MakeMeshFft(const MeshLayout& layout, double* real, int threads,
+                                     IsaLevel isa = CpuIsaLevel());
 
 }  // namespace granq

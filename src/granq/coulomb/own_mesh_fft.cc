@@ -18,7 +18,7 @@ bool OwnMeshFft::Supports(int mesh) {
   return mesh % 2 == 0 && mesh >= kBatch && fft::ColumnFft::Supported(mesh);
 }
 
-OwnMeshFft::OwnMeshFft(const MeshLayout& layout, int threads)
+OwnMeshFft::OwnMeshFft(const MeshLayout& layout, int threads, IsaLevel isa)
     : layout_(layout),
       threads_(threads),
       rho_k_(layout.complex_size()),
@@ -30,9 +30,9 @@ OwnMeshFft::OwnMeshFft(const MeshLayout& layout, int threads)
   for (int b = 0; b < batches; ++b) {
     column_first_[b] = (b / row_batches) * layout_.complex_row + (b % row_batches) * kBatch;
   }
-  row_fft_ = fft::RowFft(m);
-  forward_ = fft::ColumnFft(m, FFTW_FORWARD);
-  backward_ = fft::ColumnFft(m, FFTW_BACKWARD);
+  row_fft_ = fft::RowFft(m, isa);
+  forward_ = fft::ColumnFft(m, FFTW_FORWARD, isa);
+  backward_ = fft::ColumnFft(m, FFTW_BACKWARD, isa);
   const size_t work = std::max(row_fft_.work_doubles(), forward_.work_doubles());
   for (int t = 0; t < threads_; ++t) work_.emplace_back(work);
   batch_energy_.assign(batches, 0.0);

@@ -18,7 +18,8 @@ class OwnMeshFft final : public MeshFft {
   // Whether RowFft and ColumnFft handle a mesh of M points per side.
   static bool Supports(int mesh);
 
-  OwnMeshFft(const MeshLayout& layout, int threads);
+  // `isa`: the instruction set of the transforms (isa.h).
+  OwnMeshFft(const MeshLayout& layout, int threads, IsaLevel isa);
 
   double Forward(double* charge, const double* g, const double* weight, bool tasks) override;
   void Backward(const double* k_x, const double* k_column, double* field, bool tasks) override;

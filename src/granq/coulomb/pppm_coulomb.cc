@@ -61,8 +61,12 @@ double InfluenceFunction(const AliasTables& t, int a, int b, int c, double* self
 }  // namespace
 
 PppmCoulomb::PppmCoulomb(const PeriodicBox& box, Eigen::ArrayXd charges, double rms_force_error,
-                         double force_scale, int threads)
-    : box_(box), charge_(std::move(charges)), threads_(std::max(1, threads)) {
+                         double force_scale, int threads, Kernels kernels)
+    : box_(box),
+      charge_(std::move(charges)),
+      threads_(std::max(1, threads)),
+      kernels_(kernels),
+      isa_(KernelIsaLevel(kernels)) {
   sum_q2_ = charge_.square().sum();
   total_charge_ = charge_.sum();
   Configure(TunePppm(sum_q2_, charge_.size(), box_.length, rms_force_error));
@@ -70,8 +74,12 @@ PppmCoulomb::PppmCoulomb(const PeriodicBox& box, Eigen::ArrayXd charges, double 
 }
 
 PppmCoulomb::PppmCoulomb(const PeriodicBox& box, Eigen::ArrayXd charges,
-                         const PppmParameters& parameters, int threads)
-    : box_(box), charge_(std::move(charges)), threads_(std::max(1, threads)) {
+                         const PppmParameters& parameters, int threads, Kernels kernels)
+    : box_(box),
+      charge_(std::move(charges)),
+      threads_(std::max(1, threads)),
+      kernels_(kernels),
+      isa_(KernelIsaLevel(kernels)) {
   sum_q2_ = charge_.square().sum();
   total_charge_ = charge_.sum();
   Configure(parameters);
@@ -98,8 +106,8 @@ void PppmCoulomb::Configure(const PppmParameters& parameters) {
   // relative at a requested force accuracy of 1e-3, with it by 3e-6 (pppm_test).
   background_tail_ =
       RealSpaceTailEnergy(total_charge_, box_.Volume(), parameters.alpha, parameters.cutoff);
-  real_space_ =
-      std::make_unique<EwaldRealSpace>(box_, n, parameters.alpha, parameters.cutoff, threads_);
+  real_space_ = std::make_unique<EwaldRealSpace>(box_, n, parameters.alpha, parameters.cutoff,
+                                                 threads_, RealSpaceKernel(kernels_));
   // Charge spreading in chunks of consecutive x-planes (by the first plane of the stencil), an
   // even number of them, each >= p - 1 planes wide: a chunk's stencils reach into the next chunk
   // only, so the even chunks run in parallel, then the odd ones, and every mesh point adds its
@@ -113,7 +121,7 @@ void PppmCoulomb::Configure(const PppmParameters& parameters) {
   }
   for (auto& f : field_) f = fftw::RealBuffer(layout_.real_size());
   // The transforms and the half spectrum: the own ones or FFTW's, chosen here once (mesh_fft.h).
-  fft_ = MakeMeshFft(layout_, field_[0].data(), threads_);
+  fft_ = MakeMeshFft(layout_, field_[0].data(), threads_, isa_);
   // ik operator: k = 2 pi n / L with n in (-M/2, M/2]; the Nyquist mode n = M/2 is its own
   // conjugate partner, so an odd derivative there must vanish for the transform to be real.
   k_derivative_.resize(m);
@@ -321,7 +329,8 @@ void PppmCoulomb::AssignCharges(const Eigen::ArrayX3d& position) {
     ParallelFor(tasks_, threads_, (chunks - parity + 1) / 2, Schedule::kDynamic, [&](int j) {
       const int c = parity + 2 * j;
       pppm_detail::SpreadCharges(args, bucket_start_[spread_chunk_[c] * m],
-                                 bucket_start_[spread_chunk_[c + 1] * m]);  // rank of (x, 0) = x M
+                                 bucket_start_[spread_chunk_[c + 1] * m],  // rank of (x, 0) = x M
+                                 isa_);
     });
   }
   // The ghost points of every row back onto the points they repeat.
@@ -373,7 +382,7 @@ void PppmCoulomb::InterpolateForces() {
   constexpr int kBlock = 256;
   const int blocks = (n + kBlock - 1) / kBlock;
   ParallelFor(tasks_, threads_, blocks, Schedule::kStatic, [&](int b) {
-    pppm_detail::InterpolateFields(args, b * kBlock, std::min(n, (b + 1) * kBlock));
+    pppm_detail::InterpolateFields(args, b * kBlock, std::min(n, (b + 1) * kBlock), isa_);
   });
 }
 

@@ -48,6 +48,7 @@
 #include "granq/coulomb/coulomb_solver.h"
 #include "granq/coulomb/ewald_real_space.h"
 #include "granq/coulomb/fftw_plan.h"
+#include "granq/coulomb/isa.h"
 #include "granq/coulomb/mesh_fft.h"
 #include "granq/coulomb/pppm_parameters.h"
 
@@ -58,12 +59,14 @@ class PppmCoulomb final : public CoulombSolver {
   // Per-particle charges, tuned (TunePppm, pppm_tuning.h) so that the estimated RMS force error is
   // below `rms_force_error` (absolute, charge^2 / length^2); `force_scale` is the RMS force the
   // relative error is reported against (Parameters().estimated_error).
+  // `kernels`: SimulationConfig::kernels (the real-space kernel, the instruction set of the
+  // particle-mesh kernels and of the own FFTs).
   PppmCoulomb(const PeriodicBox& box, Eigen::ArrayXd charges, double rms_force_error,
-              double force_scale, int threads);
+              double force_scale, int threads, Kernels kernels = Kernels::kAuto);
   // Fixed parameters (tests, reference runs). Parameters().estimated_error is then 0, as for
   // EwaldCoulomb; estimated_absolute_error() still gives the estimate.
   PppmCoulomb(const PeriodicBox& box, Eigen::ArrayXd charges, const PppmParameters& parameters,
-              int threads);
+              int threads, Kernels kernels = Kernels::kAuto);
   ~PppmCoulomb() override;
 
   double ComputeForces(const Eigen::ArrayX3d& position, Eigen::ArrayX3d& force) override;
@@ -89,6 +92,8 @@ class PppmCoulomb final : public CoulombSolver {
   PeriodicBox box_;
   Eigen::ArrayXd charge_;
   int threads_;
+  Kernels kernels_;
+  IsaLevel isa_;        // of the particle-mesh kernels and the own FFTs
   bool tasks_ = false;  // phases run as tasks of ComputeForces's parallel region
   double sum_q2_ = 0.0, total_charge_ = 0.0;
   PppmParameters parameters_;

@@ -159,10 +159,7 @@ template <int P>
   }
 }
 
-}  // namespace
-
-__attribute__((target_clones("arch=x86-64-v4", "arch=x86-64-v3", "default"))) void SpreadCharges(
-    const SpreadArgs& a, int begin, int end) {
+[[gnu::always_inline]] inline void SpreadBody(const SpreadArgs& a, int begin, int end) {
   switch (a.order) {
     case 1:
       SpreadRange<1>(a, begin, end);
@@ -188,8 +185,7 @@ __attribute__((target_clones("arch=x86-64-v4", "arch=x86-64-v3", "default"))) vo
   }
 }
 
-__attribute__((target_clones("arch=x86-64-v4", "arch=x86-64-v3", "default"))) void
-InterpolateFields(const InterpolateArgs& a, int begin, int end) {
+[[gnu::always_inline]] inline void InterpolateBody(const InterpolateArgs& a, int begin, int end) {
   switch (a.order) {
     case 1:
       InterpolateRange<1>(a, begin, end);
@@ -214,5 +210,12 @@ InterpolateFields(const InterpolateArgs& a, int begin, int end) {
       break;
   }
 }
+
+}  // namespace
+
+GRANQ_ISA_VARIANTS(void, SpreadCharges, SpreadBody, (const SpreadArgs& a, int begin, int end),
+                   (a, begin, end))
+GRANQ_ISA_VARIANTS(void, InterpolateFields, InterpolateBody,
+                   (const InterpolateArgs& a, int begin, int end), (a, begin, end))
 
 }  // namespace granq::pppm_detail

@@ -7,6 +7,7 @@
 
 #include <cmath>
 
+#include "granq/coulomb/isa.h"
 #include "granq/coulomb/pppm_parameters.h"
 
 namespace granq::pppm_detail {
@@ -38,8 +39,8 @@ inline int FirstPoint(int order, double u) {
 // order: stencil first points wrapped into [0, M), offsets f per axis, charges). A stencil row is
 // always 8 consecutive doubles (weights beyond the order are zero; rows carry
 // MeshLayout::kGhosts extra points, mesh_fft.h), so the z loop is one 8-wide vector operation.
-// Compiled for AVX-512, AVX2 and baseline x86-64 (target_clones), with the same arithmetic in
-// every clone (no FMA contraction in the engine).
+// Compiled for AVX-512, AVX2 and baseline x86-64 (isa.h), with the same arithmetic at every
+// level (no FMA contraction in the engine); `isa` picks one.
 struct SpreadArgs {
   int mesh, order, row_stride, plane_stride;
   const int* first;
@@ -62,8 +63,8 @@ struct InterpolateArgs {
 };
 
 // rho += q W_p for the slots [begin, end), in slot order.
-void SpreadCharges(const SpreadArgs& a, int begin, int end);
+void SpreadCharges(const SpreadArgs& a, int begin, int end, IsaLevel isa);
 // f = q sum_m W_p(x - r_m) E(r_m) for the slots [begin, end), each written once.
-void InterpolateFields(const InterpolateArgs& a, int begin, int end);
+void InterpolateFields(const InterpolateArgs& a, int begin, int end, IsaLevel isa);
 
 }  // namespace granq::pppm_detail
