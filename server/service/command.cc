@@ -104,8 +104,20 @@ CommandResult RunCommand(const std::vector<std::string>& argv, std::chrono::mill
   for (auto& fd : fds) {
     if (fd.fd >= 0) ::close(fd.fd);
   }
+  // Its outputs are closed; it may still run (a daemonising child): waited for up to the
+  // deadline, then killed.
   int status = 0;
-  while (::waitpid(pid, &status, 0) < 0 && errno == EINTR) {
+  while (true) {
+    const pid_t done = ::waitpid(pid, &status, WNOHANG);
+    if (done == pid || (done < 0 && errno != EINTR)) break;
+    if (done == 0 && std::chrono::steady_clock::now() >= deadline) {
+      result.timed_out = true;
+      ::kill(pid, SIGKILL);
+      while (::waitpid(pid, &status, 0) < 0 && errno == EINTR) {
+      }
+      break;
+    }
+    if (done == 0) ::usleep(1000);
   }
   if (WIFEXITED(status)) {
     result.exit_code = WEXITSTATUS(status);

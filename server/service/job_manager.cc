@@ -10,6 +10,7 @@
 #include <limits>
 #include <map>
 #include <random>
+#include <set>
 #include <system_error>
 
 #include "granq/error.h"
@@ -189,6 +190,15 @@ void JobManager::Recover() {
   // handed back to it at Start.
   const auto executing = executor_->Attach(*this);
   const std::set<std::string> elsewhere(executing.begin(), executing.end());
+  if (std::string(executor_->name()) != "slurm") {
+    if (const auto jobs = store_->OpenExecutorJobs("slurm"); !jobs.empty()) {
+      Log(LogLevel::kWarning,
+          "%zu run(s) have Slurm jobs that may still run (the previous granqd ran --executor "
+          "slurm, first %s job %s); they run with the %s executor now, and the jobs' outputs "
+          "are not read: scancel them, or start granqd with --executor slurm again",
+          jobs.size(), jobs.front().run_id.c_str(), jobs.front().job_id.c_str(), executor_->name());
+    }
+  }
   const auto interrupted = store_->RunsInState(granq::v1::RUNNING);
   const auto queued = store_->RunsInState(granq::v1::QUEUED);
   std::lock_guard lock(mutex_);
@@ -540,6 +550,8 @@ Result<Run> JobManager::Cancel(const std::string& run_id, const std::string& by)
   if (auto it = active_.find(run_id); it != active_.end()) {
     const std::shared_ptr<ActiveRun> active = it->second;
     active->cancelled_by = by;
+    // Set under the lock: a run released (requeued, suspended) meanwhile keeps its cancel.
+    active->control.cancel = true;
     lock.unlock();
     executor_->Cancel(*active);  // the run ends CANCELLED soon (locally within one step)
     Log(LogLevel::kInfo, "run %s: cancel requested by %s (with the %s executor)", run_id.c_str(),
@@ -780,6 +792,7 @@ void JobManager::Released(const std::shared_ptr<ActiveRun>& active, RunRelease h
       // Checkpointed for a Shutdown: first of its owner's runs when this manager starts
       // again (a new manager finds it QUEUED in the store).
       Enqueue(active->owner, active->id, active->cores, true);
+      if (active->control.cancel) cancel_on_start_[active->id] = active->cancelled_by;
     }
   }
   // A user below the running limit, or cores freed, may let a waiting run start.

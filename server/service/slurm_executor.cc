@@ -1,12 +1,12 @@
 #include "service/slurm_executor.h"
 
-#include <pwd.h>
 #include <unistd.h>
 
 #include <algorithm>
 #include <cctype>
 #include <cinttypes>
 #include <cstdio>
+#include <deque>
 #include <sstream>
 
 #include "granq/error.h"
@@ -120,11 +120,13 @@ std::string ShellQuoted(const std::string& word) {
 
 struct SlurmExecutor::Tracked {
   std::shared_ptr<ActiveRun> active;
+  bool released = false;    // given back to the manager; erased at the end of the round
   Run run;                  // without its spec; the sink keeps its progress fields
   granq::v1::RunSpec spec;  // basic (no inline arrays): resources, study, output periods
   std::unique_ptr<granq::SimulationConfig> config;  // what the sink's progress needs
   ExecutorJob job;                                  // the current attempt
   bool needs_submit = false;
+  bool needs_lookup = false;  // an attempt recorded without its job id, to be found by name
   int submit_failures = 0;
   std::chrono::steady_clock::time_point next_submit{}, submitted_at{};
   bool seen = false;  // squeue has listed the job
@@ -137,6 +139,8 @@ struct SlurmExecutor::Tracked {
   RetryPolicy policy;
   bool running_recorded = false;
   std::optional<granq::v1::JournalEnd> end;
+  std::deque<granq::v1::JournalRecord> pending;  // read, not yet taken
+  int corrupt_polls = 0;                         // polls in a row that met a bad frame
   std::string damaged;  // why the attempt's outputs cannot be taken (then it is a failure)
   int64_t stored_rdf_step = -1, stored_checkpoint_step = -1;
   std::set<int64_t> stored_snapshot_steps;
@@ -148,12 +152,17 @@ struct SlurmExecutor::Tracked {
 };
 
 SlurmExecutor::SlurmExecutor(SlurmOptions options) : options_(std::move(options)) {
-  if (const passwd* pw = ::getpwuid(::geteuid())) user_ = pw->pw_name;
+  user_ = std::to_string(::geteuid());  // squeue -u takes ids too, and an id always exists
 }
 
 SlurmExecutor::~SlurmExecutor() { Shutdown(); }
 
 CommandResult SlurmExecutor::Slurm(const std::vector<std::string>& argv) const {
+  if (stop_commands_) {  // shutting down: what is left is done by the next granqd
+    CommandResult skipped;
+    skipped.err = "granqd is shutting down";
+    return skipped;
+  }
   return RunCommand(argv, options_.command_timeout);
 }
 
@@ -194,6 +203,7 @@ std::vector<std::string> SlurmExecutor::Attach(RunHost& host) {
   for (const auto& job : host.store().OpenExecutorJobs(name())) ids.insert(job.run_id);
   std::lock_guard lock(mutex_);
   stopping_ = false;
+  stop_commands_ = false;
   if (!loop_.joinable()) loop_ = std::thread([this] { Loop(); });
   return {ids.begin(), ids.end()};
 }
@@ -203,6 +213,7 @@ void SlurmExecutor::Launch(const std::vector<std::shared_ptr<ActiveRun>>& runs) 
     std::lock_guard lock(mutex_);
     if (!loop_.joinable()) {
       stopping_ = false;
+      stop_commands_ = false;
       loop_ = std::thread([this] { Loop(); });
     }
     for (const auto& active : runs) {
@@ -225,6 +236,10 @@ void SlurmExecutor::Shutdown() {
     std::lock_guard lock(mutex_);
     if (!loop_.joinable()) return;
     stopping_ = true;
+    stop_commands_ = true;
+    // A loop waiting out a storage failure gives up (WritesAbandoned): what the store holds is
+    // consistent, and the next granqd goes on from it.
+    for (auto& [id, t] : tracked_) t->active->abandon_writes = true;
   }
   changed_.notify_all();
   loop_.join();
@@ -236,6 +251,7 @@ void SlurmExecutor::Shutdown() {
     launched_.clear();
   }
   for (auto& [id, t] : tracked) {
+    if (t->released) continue;
     if (t->sink) {
       try {
         t->sink->Flush();
@@ -251,12 +267,16 @@ void SlurmExecutor::Shutdown() {
 }
 
 void SlurmExecutor::Release(Tracked& t, RunRelease how) {
-  const std::shared_ptr<ActiveRun> active = t.active;
-  {
-    std::lock_guard lock(mutex_);
-    tracked_.erase(active->id);  // destroys t
+  if (t.released) return;
+  t.released = true;  // erased at the end of the round: the round may still hold a pointer
+  host_->Released(t.active, how);
+}
+
+void SlurmExecutor::EraseReleased() {
+  std::lock_guard lock(mutex_);
+  for (auto it = tracked_.begin(); it != tracked_.end();) {
+    it = it->second->released ? tracked_.erase(it) : std::next(it);
   }
-  host_->Released(active, how);
 }
 
 void SlurmExecutor::RecordJob(Tracked& t) {
@@ -281,6 +301,24 @@ void SlurmExecutor::Loop() {
       launched_.clear();
       for (auto& [id, t] : tracked_) all.push_back(t.get());
     }
+    try {
+      Round(fresh, next_states);
+    } catch (const WritesAbandoned&) {
+      EraseReleased();
+      return;  // shutting down while the store cannot write: the next granqd goes on
+    } catch (const std::exception& e) {
+      // A bug, or a failure no step above expects: the runs stay tracked, the next round
+      // tries again.
+      Log(LogLevel::kError, "Slurm executor: %s", e.what());
+    }
+    EraseReleased();
+  }
+}
+
+void SlurmExecutor::Round(const std::vector<Tracked*>& fresh,
+                          std::chrono::steady_clock::time_point& next_states) {
+  {
+    std::vector<Tracked*> all;
     // Newly launched runs: their store rows, and their attempt (recorded, or a new one).
     std::vector<Tracked*> to_submit;
     for (Tracked* t : fresh) {
@@ -299,9 +337,10 @@ void SlurmExecutor::Loop() {
         const auto attempts = host_->store().ExecutorJobsOf(t->run.id());
         if (!attempts.empty() && attempts.back().ended_ns == 0) {
           t->job = attempts.back();  // reattach
-          if (t->job.job_id.empty() && !FindRecordedJob(*t)) {
-            t->needs_submit = true;
-          } else {
+          // A cancel granq asked for before the restart is sent again.
+          if (t->job.cancel_requested) t->active->control.cancel = true;
+          t->needs_lookup = t->job.job_id.empty();
+          if (!t->needs_lookup) {
             Log(LogLevel::kInfo, "run %s: reattached to Slurm job %s (attempt %d)",
                 t->run.id().c_str(), t->job.job_id.c_str(), t->job.attempt);
             t->submitted_at = std::chrono::steady_clock::now();
@@ -326,33 +365,70 @@ void SlurmExecutor::Loop() {
       all.clear();
       for (auto& [id, t] : tracked_) all.push_back(t.get());
     }
+    // Attempts recorded without a job id (granqd stopped between the record and sbatch's
+    // answer): found by their job name, or submitted if Slurm has none.
+    for (Tracked* t : all) {
+      if (t->released || !t->config || !t->needs_lookup) continue;
+      const auto found = FindRecordedJob(*t);
+      if (!found) continue;  // squeue failed: again at the next round
+      t->needs_lookup = false;
+      if (*found) {
+        Log(LogLevel::kInfo, "run %s: found its Slurm job %s (attempt %d) by name",
+            t->run.id().c_str(), t->job.job_id.c_str(), t->job.attempt);
+        t->submitted_at = std::chrono::steady_clock::now();
+      } else {
+        t->needs_submit = true;
+      }
+    }
     const auto now = std::chrono::steady_clock::now();
     for (Tracked* t : all) {
-      if (t->config && t->needs_submit && now >= t->next_submit) to_submit.push_back(t);
+      if (t->released || !t->config || !t->needs_submit) continue;
+      if (t->active->control.cancel) {
+        // Cancelled before its job was submitted: nothing to tell Slurm.
+        if (!t->job.job_name.empty()) {  // an attempt recorded by an earlier try
+          t->job.ended_ns = UnixNanosNow();
+          t->job.scheduler_state = "NOT_SUBMITTED";
+          t->job.cancel_requested = true;
+          RecordJob(*t);
+        }
+        host_->hub().Close(t->run.id());
+        host_->Finish(t->run, granq::v1::CANCELLED, "", t->policy);
+        Release(*t, RunRelease::kEnded);
+        continue;
+      }
+      if (now >= t->next_submit) to_submit.push_back(t);
     }
     if (!to_submit.empty()) Submit(to_submit);
     // Cancels.
     for (Tracked* t : all) {
-      if (t->config && t->active->control.cancel && !t->needs_submit) SignalCancel(*t);
+      if (!t->released && t->config && t->active->control.cancel && !t->needs_submit) {
+        SignalCancel(*t);
+      }
     }
     // Journals, then states, then the ends.
     for (Tracked* t : all) {
-      if (t->config && t->running_recorded) Follow(*t);
+      if (!t->released && t->config && t->running_recorded) Follow(*t);
     }
     std::map<std::string, SlurmJobState> states;
     // A job whose journal has ended is asked about at every round: its end shows in Slurm tens
     // of milliseconds after its last write.
     const bool ending = std::any_of(all.begin(), all.end(), [](const Tracked* t) {
-      return t->end.has_value() || !t->damaged.empty();
+      return !t->released && (t->end.has_value() || !t->damaged.empty());
     });
-    const bool ask = ending || std::chrono::steady_clock::now() >= next_states;
+    const bool submitted = std::any_of(all.begin(), all.end(), [](const Tracked* t) {
+      return !t->released && t->config && !t->needs_submit && !t->job.job_id.empty();
+    });
+    bool ask = submitted && (ending || std::chrono::steady_clock::now() >= next_states);
     if (ask) {
-      states = QueryStates();
+      auto listed = QueryStates();
       next_states = std::chrono::steady_clock::now() + options_.state_interval;
+      // squeue failing (the controller restarting, say) tells nothing: no job is judged on it.
+      ask = listed.has_value();
+      if (listed) states = std::move(*listed);
     }
     std::vector<std::pair<Tracked*, SlurmJobState>> ended;
     for (Tracked* t : all) {
-      if (!t->config || t->needs_submit || t->job.job_id.empty()) continue;
+      if (t->released || !t->config || t->needs_submit || t->job.job_id.empty()) continue;
       if (ask) {
         auto it = states.find(t->job.job_id);
         SlurmJobState job;
@@ -365,10 +441,11 @@ void SlurmExecutor::Loop() {
           const auto shown = Slurm({options_.scontrol, "show", "job", t->job.job_id});
           if (auto parsed = shown.ok() ? ParseScontrolJob(shown.out) : std::nullopt) {
             job = *parsed;
-          } else {
+          } else if (shown.err.find("Invalid job id") != std::string::npos ||
+                     t->job.job_id == "unknown") {
             job.state = "GONE";
             job.reason = "the job is no longer known to Slurm";
-          }
+          }  // else scontrol failed for another reason: asked again at the next round
         }
         if (!job.state.empty() && job.state != t->state) {
           t->state = job.state;
@@ -388,40 +465,48 @@ void SlurmExecutor::Loop() {
         Follow(*t);
       }
     }
-    for (auto& [t, job] : ended) Conclude(*t, job);
+    for (auto& [t, job] : ended) {
+      if (!t->released) Conclude(*t, job);
+    }
   }
 }
 
-std::map<std::string, SlurmJobState> SlurmExecutor::QueryStates() {
+std::optional<std::map<std::string, SlurmJobState>> SlurmExecutor::QueryStates() {
   const auto listed =
       Slurm({options_.squeue, "-h", "-r", "--states=all", "-u", user_, "-o", "%i|%T|%r"});
   if (!listed.ok()) {
     Log(LogLevel::kWarning, "cannot read job states: %s", listed.Describe("squeue").c_str());
-    return {};
+    return std::nullopt;
   }
   return ParseSqueue(listed.out);
 }
 
-bool SlurmExecutor::FindRecordedJob(Tracked& t) {
-  std::string slurm_name;
-  const int task = TaskOfName(t.job.job_name, &slurm_name);
+std::optional<std::map<std::string, SlurmJobState>> SlurmExecutor::JobsNamed(
+    const std::string& slurm_name) {
   const auto listed = Slurm({options_.squeue, "-h", "-r", "--states=all", "-u", user_,
                              "--name=" + slurm_name, "-o", "%i|%T|%r"});
-  if (listed.ok()) {
-    for (const auto& [id, state] : ParseSqueue(listed.out)) {
-      const auto underscore = id.find('_');
-      const bool matches = task < 0 ? underscore == std::string::npos
-                                    : underscore != std::string::npos &&
-                                          std::atoi(id.c_str() + underscore + 1) == task;
-      if (!matches) continue;
-      t.job.job_id = id;
-      t.job.submitted_ns = UnixNanosNow();
-      RecordJob(t);
-      return true;
-    }
+  if (!listed.ok()) return std::nullopt;
+  return ParseSqueue(listed.out);
+}
+
+std::optional<bool> SlurmExecutor::FindRecordedJob(Tracked& t) {
+  std::string slurm_name;
+  const int task = TaskOfName(t.job.job_name, &slurm_name);
+  const auto jobs = JobsNamed(slurm_name);
+  if (!jobs) return std::nullopt;  // squeue failed: ask again later, never guess
+  for (const auto& [id, state] : *jobs) {
+    const auto underscore = id.find('_');
+    const bool matches = task < 0 ? underscore == std::string::npos
+                                  : underscore != std::string::npos &&
+                                        std::atoi(id.c_str() + underscore + 1) == task;
+    if (!matches) continue;
+    t.job.job_id = id;
+    t.job.submitted_ns = UnixNanosNow();
+    RecordJob(t);
+    return true;
   }
   if (fs::exists(AttemptDir(t) / granq::wire::kJournalFileName)) {
-    // It ran, and Slurm has forgotten it: its journal tells how it ended.
+    // It ran, and Slurm has forgotten it (MinJobAge): its journal tells how it ended.
     t.job.job_id = "unknown";
     return true;
   }
@@ -498,7 +583,6 @@ void SlurmExecutor::Submit(const std::vector<Tracked*>& runs) {
     if (array) {
       slurm_name = "granq-" + first.run.study_id() + "-" + std::to_string(UnixNanosNow() / 1000);
       const fs::path dir = options_.shared_dir / "arrays" / slurm_name;
-      fs::create_directories(dir);
       script = dir / "job.sh";
       output = dir / "task-%a.out";
       body += "# granq study " + first.run.study_id() + ": one run per array task\n";
@@ -516,8 +600,18 @@ void SlurmExecutor::Submit(const std::vector<Tracked*>& runs) {
       body += "# granq run " + first.run.id() + ", attempt " + std::to_string(first.job.attempt) +
               "\n" + exec_line(first);
     }
-    granq::WriteFileAtomically(script, body);
-    fs::permissions(script, fs::perms::owner_all | fs::perms::group_read | fs::perms::others_read);
+    try {
+      if (array) fs::create_directories(script.parent_path());
+      granq::WriteFileAtomically(script, body);
+      fs::permissions(script,
+                      fs::perms::owner_all | fs::perms::group_read | fs::perms::others_read);
+    } catch (const std::exception& e) {
+      Log(LogLevel::kWarning, "cannot write the job script %s: %s; trying again in 10 s",
+          script.c_str(), e.what());
+      for (Tracked* t : group)
+        t->next_submit = std::chrono::steady_clock::now() + std::chrono::seconds(10);
+      continue;
+    }
     // Recorded before sbatch: a granqd killed in between finds the job by its name.
     for (size_t k = 0; k < group.size(); ++k) {
       Tracked& t = *group[k];
@@ -528,12 +622,11 @@ void SlurmExecutor::Submit(const std::vector<Tracked*>& runs) {
       RecordJob(t);
     }
     const auto& r = first.spec.resources();
-    std::vector<std::string> argv = {options_.sbatch,
-                                     "--parsable",
-                                     "--job-name=" + slurm_name,
-                                     "--output=" + output.string(),
-                                     "--cpus-per-task=" + std::to_string(std::max(1, r.cores())),
-                                     "--export=NONE"};
+    std::vector<std::string> argv = {
+        options_.sbatch, "--parsable", "--job-name=" + slurm_name, "--output=" + output.string(),
+        "--cpus-per-task=" + std::to_string(std::max(1, r.cores())), "--export=NONE",
+        // granqd resubmits itself, from the checkpoint it holds
+        "--no-requeue"};
     if (r.memory_mb() > 0) argv.push_back("--mem=" + std::to_string(r.memory_mb()));
     if (const auto minutes = TimeLimitMinutes(first.spec); !minutes.empty()) {
       argv.push_back("--time=" + minutes);
@@ -544,29 +637,36 @@ void SlurmExecutor::Submit(const std::vector<Tracked*>& runs) {
     argv.insert(argv.end(), options_.extra.begin(), options_.extra.end());
     argv.push_back(script.string());
     const auto submitted = Slurm(argv);
-    const std::string job_id = submitted.ok() ? ParseSbatchJobId(submitted.out) : "";
+    std::string job_id = submitted.ok() ? ParseSbatchJobId(submitted.out) : "";
     const auto now = std::chrono::steady_clock::now();
+    if (job_id.empty() && (submitted.timed_out || submitted.ok())) {
+      // sbatch may have reached the controller before it was killed (or printed nothing we
+      // read): a job of this name is that submission, never to be made twice.
+      const auto jobs = JobsNamed(slurm_name);
+      if (!jobs) {
+        for (Tracked* t : group) t->needs_submit = false, t->needs_lookup = true;
+        continue;  // cannot tell now: looked up by name at the next round
+      }
+      if (!jobs->empty()) job_id = jobs->begin()->first.substr(0, jobs->begin()->first.find('_'));
+    }
     if (job_id.empty()) {
       const std::string why = submitted.ok() ? "sbatch printed no job id: " + submitted.out
                                              : submitted.Describe("sbatch");
       for (Tracked* t : group) {
-        // Nothing was submitted: the attempt's record goes, and it is tried again a few times
-        // (the controller may be restarting) before the run fails with sbatch's message.
-        ++t->submit_failures;
-        t->job.ended_ns = UnixNanosNow();
-        t->job.scheduler_state = "NOT_SUBMITTED";
-        t->job.reason = why;
-        RecordJob(*t);
-        if (t->submit_failures >= 5) {
+        // Nothing was submitted: the same attempt is tried again a few times (the controller
+        // may be restarting) before the run fails with sbatch's message. Failed submissions
+        // do not count against --max-requeue.
+        if (++t->submit_failures >= 5) {
+          t->job.ended_ns = UnixNanosNow();
+          t->job.scheduler_state = "NOT_SUBMITTED";
+          t->job.reason = why;
+          RecordJob(*t);
           host_->Finish(t->run, granq::v1::FAILED, "cannot submit to Slurm: " + why, t->policy);
           Release(*t, RunRelease::kEnded);
           continue;
         }
         Log(LogLevel::kWarning, "run %s: %s; trying again in 10 s", t->run.id().c_str(),
             why.c_str());
-        ++t->job.attempt;  // a fresh record for the next try
-        t->job.ended_ns = 0;
-        t->job.reason.clear();
         t->next_submit = now + std::chrono::seconds(10);
       }
       continue;
@@ -582,6 +682,7 @@ void SlurmExecutor::Submit(const std::vector<Tracked*>& runs) {
       t.run.set_attempt(t.job.attempt);
       RunWithRetry([&] { host_->store().UpdateRun(t.run); }, t.policy);
       t.needs_submit = false;
+      t.submit_failures = 0;
       t.seen = false;
       t.state.clear();
       t.submitted_at = now;
@@ -613,11 +714,16 @@ void SlurmExecutor::StartFollowing(Tracked& t) {
   }
 }
 
-void SlurmExecutor::Follow(Tracked& t) {
+void SlurmExecutor::Follow(Tracked& t, bool final) {
   if (!t.reader || !t.damaged.empty()) return;
   const fs::path dir = AttemptDir(t);
   try {
-    for (const auto& record : t.reader->Poll(4096)) {
+    // Records read but not yet taken stay queued: a read of the store that fails for a storage
+    // reason is retried at the next round from the same record, so none is lost.
+    for (auto& record : t.reader->Poll(4096)) t.pending.push_back(std::move(record));
+    t.corrupt_polls = 0;
+    for (; !t.pending.empty(); t.pending.pop_front()) {
+      const granq::v1::JournalRecord& record = t.pending.front();
       switch (record.record_case()) {
         case granq::v1::JournalRecord::kStart: {
           const auto& start = record.start();
@@ -692,6 +798,10 @@ void SlurmExecutor::Follow(Tracked& t) {
     }
   } catch (const WritesAbandoned&) {
   } catch (const granq::wire::JournalCorruption& e) {
+    // On a shared filesystem a reader may see a frame's bytes before all of them arrived (NFS
+    // shows what was written before the writer's last close or fsync): while the job runs, a
+    // bad frame is looked at again for a few seconds before it counts as damage.
+    if (!final && ++t.corrupt_polls < 20) return;
     t.damaged = e.what();
     Log(LogLevel::kWarning, "run %s: the outputs of Slurm job %s are damaged: %s",
         t.run.id().c_str(), t.job.job_id.c_str(), e.what());
@@ -700,6 +810,12 @@ void SlurmExecutor::Follow(Tracked& t) {
     t.damaged = e.what();
     Log(LogLevel::kWarning, "run %s: cannot take the outputs of Slurm job %s: %s",
         t.run.id().c_str(), t.job.job_id.c_str(), e.what());
+  }
+  if (!t.damaged.empty() && !final && !t.job.job_id.empty() && t.job.job_id != "unknown") {
+    // Its outputs cannot be taken: the job ends now, and is submitted again from the last
+    // checkpoint the store holds.
+    const auto r = Slurm({options_.scancel, t.job.job_id});
+    if (!r.ok()) Log(LogLevel::kWarning, "%s", r.Describe("scancel").c_str());
   }
 }
 
@@ -710,12 +826,12 @@ void SlurmExecutor::ReportRecomputed(Tracked& t) {
                                          : ", the attempt before on " + t.previous_cpu);
   if (t.recomputed_differ == 0) {
     Log(LogLevel::kInfo,
-        "run %s: attempt %d (%s) recomputed the %lld samples after its checkpoint bit for bit",
+        "run %s: attempt %d (%s): the %lld samples it repeats of the stored ones agree bit for bit",
         t.run.id().c_str(), t.job.attempt + 1, where.c_str(), static_cast<long long>(t.recomputed));
   } else {
     t.run.add_warnings("attempt " + std::to_string(t.job.attempt + 1) + " (" + where +
-                       ") recomputed the " + std::to_string(t.recomputed) +
-                       " samples after its checkpoint, " + std::to_string(t.recomputed_differ) +
+                       ") recomputed " + std::to_string(t.recomputed) +
+                       " samples the store held, " + std::to_string(t.recomputed_differ) +
                        " of them not bit for bit (force kernels of another CPU kind); the "
                        "samples stored first are kept, and the run continues the recomputed "
                        "trajectory");
@@ -757,7 +873,7 @@ void SlurmExecutor::Conclude(Tracked& t, const SlurmJobState& job) {
   if (!t.running_recorded && fs::exists(AttemptDir(t) / granq::wire::kJournalFileName)) {
     StartFollowing(t);
   }
-  Follow(t);  // everything the job wrote
+  Follow(t, /*final=*/true);  // everything the job wrote
   std::string sink_error;
   if (t.sink) {
     try {
@@ -806,7 +922,7 @@ void SlurmExecutor::Conclude(Tracked& t, const SlurmJobState& job) {
       Release(t, RunRelease::kEnded);
       return;
     }
-    if (job.state == "CANCELLED") {
+    if (job.state == "CANCELLED" && t.damaged.empty()) {
       host_->Finish(t.run, granq::v1::FAILED,
                     what + ": cancelled outside granq (scancel, or an administrator)", t.policy);
       Release(t, RunRelease::kEnded);
@@ -842,6 +958,8 @@ void SlurmExecutor::Conclude(Tracked& t, const SlurmJobState& job) {
     t.needs_submit = true;
     t.next_submit = {};
     t.reader.reset();
+    t.pending.clear();
+    t.corrupt_polls = 0;
     t.running_recorded = false;
     t.end.reset();
     t.damaged.clear();

@@ -15,6 +15,7 @@
 // submitted, so a restarted granqd reattaches to its jobs and submits nothing twice.
 #pragma once
 
+#include <atomic>
 #include <chrono>
 #include <condition_variable>
 #include <filesystem>
@@ -93,34 +94,45 @@ class SlurmExecutor final : public RunExecutor {
  private:
   struct Tracked;
   void Loop();
+  // One round of the loop: new runs, submissions, cancels, journals, states, ends.
+  void Round(const std::vector<Tracked*>& fresh,
+             std::chrono::steady_clock::time_point& next_states);
   // Stages the runs' inputs and submits their next attempts (one array for runs of one study
   // with equal resources).
   void Submit(const std::vector<Tracked*>& runs);
   // Finds the job of an attempt recorded without a job id (granqd stopped between its record
-  // and sbatch's answer); false if there is none.
-  bool FindRecordedJob(Tracked& t);
-  std::map<std::string, SlurmJobState> QueryStates();
+  // and sbatch's answer, or sbatch timed out); false if Slurm has none, nullopt if squeue
+  // cannot tell now.
+  std::optional<bool> FindRecordedJob(Tracked& t);
+  // Jobs of granqd's user with a job name, by id; nullopt if squeue fails.
+  std::optional<std::map<std::string, SlurmJobState>> JobsNamed(const std::string& slurm_name);
+  // Every job of granqd's user that slurmctld knows; nullopt if squeue fails.
+  std::optional<std::map<std::string, SlurmJobState>> QueryStates();
   void StartFollowing(Tracked& t);
-  void Follow(Tracked& t);
+  // Takes what the job's journal holds now; `final`: the job has ended, a bad frame is damage.
+  void Follow(Tracked& t, bool final = false);
   // The job has ended: the run succeeds, is cancelled, fails, or is submitted again.
   void Conclude(Tracked& t, const SlurmJobState& job);
   // Says whether a resumed attempt's recomputed samples equal the stored ones.
   void ReportRecomputed(Tracked& t);
   void SignalCancel(Tracked& t);
   void RecordJob(Tracked& t);
+  // Gives the run back to the manager; the Tracked is erased by EraseReleased.
   void Release(Tracked& t, RunRelease how);
+  void EraseReleased();
   CommandResult Slurm(const std::vector<std::string>& argv) const;
   std::filesystem::path RunShared(const std::string& run_id) const;
   std::filesystem::path AttemptDir(const Tracked& t) const;
 
   const SlurmOptions options_;
   RunHost* host_ = nullptr;
-  std::string user_;  // whose jobs squeue lists
+  std::string user_;  // whose jobs squeue lists: granqd's uid
   std::mutex mutex_;
   std::condition_variable changed_;
   std::map<std::string, std::unique_ptr<Tracked>> tracked_;  // by run id; erased by Loop only
   std::vector<std::string> launched_;  // run ids waiting for Submit (Loop's next round)
   bool stopping_ = false;
+  std::atomic<bool> stop_commands_{false};  // Shutdown: no more Slurm commands
   std::thread loop_;
   int arrays_ = 0;  // array jobs submitted by this granqd (their names)
 };

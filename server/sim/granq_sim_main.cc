@@ -833,6 +833,15 @@ int RunWorker(const Options& options) {
   try {
     outcome = granq::DriveRun(sim, *journal, &control);
   } catch (const std::exception& e) {
+    // A failing write of the journal or its files (a full or failing shared filesystem) is the
+    // node's trouble, not the run's: no end record, so that granqd submits the run again from
+    // its last checkpoint instead of failing it.
+    const auto* io = dynamic_cast<const granq::IoError*>(&e);
+    if ((io != nullptr && io->error_number() != 0) ||
+        dynamic_cast<const std::filesystem::filesystem_error*>(&e) != nullptr) {
+      std::fprintf(stderr, "granq-sim: cannot write the journal: %s\n", e.what());
+      return 1;
+    }
     return fail(e.what(), 1);
   }
   JournalEnd::Outcome end = JournalEnd::COMPLETED;

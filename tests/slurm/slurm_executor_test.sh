@@ -13,7 +13,8 @@
 #      local run's;
 #   6. kill -9 of granqd while a job runs and another is pending, then a restart: both jobs
 #      reattached and SUCCEEDED, the first equal to the local run (its stream reconnected across
-#      the restart without a gap or a duplicate), and no job submitted twice.
+#      the restart without a gap or a duplicate), and no job submitted twice;
+#   7. slurmctld stopped and started again under a running job: not resubmitted, SUCCEEDED.
 # Needs root (slurmd), like the cluster.
 #   slurm_executor_test.sh SOURCE_DIR BIN_DIR
 set -euo pipefail
@@ -211,7 +212,7 @@ done
 pkill -9 -f "granq-sim --worker $dir/shared/runs/$run " || fail "no engine process of $run"
 wait_state S "$run" SUCCEEDED 240
 S show "$run" --json | grep -q "submitted again (attempt 2)" || fail "run $run: no requeue warning"
-grep -q "run $run: attempt 2 (.*) recomputed the [0-9]* samples after its checkpoint bit for bit" \
+grep -q "run $run: attempt 2 (.*): the [0-9]* samples it repeats of the stored ones agree bit for bit" \
   "$dir/granqd-slurm.log" || fail "run $run: the recomputed samples are not reported bit-identical"
 wait_state L "$local_run" SUCCEEDED 240
 same_outputs "$run" "$local_run" "requeued"
@@ -244,4 +245,18 @@ wait_state L "$local_run" SUCCEEDED 240
 same_outputs "$run" "$local_run" "restarted"
 check_stream "$run" restarted
 echo "6. kill -9 of granqd: run $run reattached and SUCCEEDED, $pending reattached and SUCCEEDED"
+# 7. The controller goes away for a while (a restart, a failover) while a job runs: squeue
+#    fails, nothing is judged on it, the job is not submitted again, and the run SUCCEEDS.
+run=$(submit S submit "$dir/medium.json")
+wait_state S "$run" RUNNING
+kill -TERM "$(cat "$dir/cluster/run/slurmctld.pid")"
+for _ in $(seq 100); do scontrol ping > /dev/null 2>&1 || break; sleep 0.1; done
+sleep 4  # a few polls without a controller
+slurmctld -f "$SLURM_CONF"  # as dev-cluster.sh starts it (its `up` waits for an idle node)
+for _ in $(seq 300); do scontrol ping > /dev/null 2>&1 && break; sleep 0.1; done
+scontrol ping > /dev/null 2>&1 || fail "the controller did not come back"
+wait_state S "$run" SUCCEEDED 240
+[ "$(jobs_named "granq-$run-0")" = 1 ] || fail "run $run: $(jobs_named "granq-$run-0") jobs"
+[ -z "$(job_of "$run" 1)" ] || fail "run $run was submitted again while the controller was down"
+echo "7. slurmctld restarted under a running job: run $run SUCCEEDED, one job"
 echo "slurm_executor_test: all passed"
