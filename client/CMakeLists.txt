@@ -4,6 +4,8 @@ target_include_directories(granq_client_lib PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(granq_client_lib PUBLIC granq_proto granq_wire granq_model granq_report granq_cli gRPC::grpc++
                       PRIVATE granq_warnings)
 
+add_subdirectory(python)
+
 add_executable(granq main.cc)
 target_link_libraries(granq PRIVATE granq_client_lib granq_warnings)
 

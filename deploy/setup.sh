@@ -37,6 +37,8 @@ command -v npm >/dev/null 2>&1 || PACKAGES+=(npm)
 if ((run_tests)); then PACKAGES+=(chromium); fi
 # CTest AseReadsSnapshots reads granq's snapshots back with ASE, by Debian's /usr/bin/python3.
 if ((run_tests)); then PACKAGES+=(python3-ase); fi
+# The Python client's tests (CTest PythonClient): its dependencies and pytest.
+if ((run_tests)); then PACKAGES+=(python3-grpcio python3-protobuf python3-pandas python3-pytest); fi
 # CTest SlurmDevClusterRunsJobs brings up the one-node cluster of deploy/slurm/dev-cluster.sh.
 if ((run_tests)); then PACKAGES+=(slurmctld slurmd slurm-client munge); fi
 missing=()

@@ -31,6 +31,13 @@ add_test(NAME DebianPackageInstallsAndRuns
   COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/install/check_deb.sh ${PROJECT_BINARY_DIR})
 set_tests_properties(DebianPackageInstallsAndRuns PROPERTIES RUN_SERIAL TRUE TIMEOUT 600)
 
+# The Python client (client/python/granq) against a real granqd, by Debian's /usr/bin/python3
+# and pytest (deploy/setup.sh --test installs python3-grpcio, -protobuf, -pandas, -pytest).
+add_test(NAME PythonClient
+  COMMAND /usr/bin/python3 -m pytest -q -p no:cacheprovider ${CMAKE_CURRENT_SOURCE_DIR}/python)
+set_tests_properties(PythonClient PROPERTIES TIMEOUT 300
+  ENVIRONMENT "PYTHONPATH=${PROJECT_BINARY_DIR}/python;GRANQ_BIN=${PROJECT_BINARY_DIR}/bin")
+
 # The development Slurm cluster of deploy/slurm/dev-cluster.sh comes up, runs batch and array
 # jobs with Slurm's states and exit codes, and goes down without leaving a daemon. Needs root.
 add_test(NAME SlurmDevClusterRunsJobs

@@ -26,4 +26,8 @@ for file in LICENSE CITATION.cff physics.md service.md examples/granqd.conf.exam
             examples/tokens.example examples/specs/default.json; do
   [ -f "$stage/share/doc/granq/$file" ] || { echo "missing: share/doc/granq/$file"; exit 1; }
 done
+for file in __init__.py client.py errors.py v1/simulation_service_pb2.py \
+            v1/simulation_service_pb2_grpc.py v1/run_spec_pb2.py v1/study_pb2.py; do
+  [ -f "$stage/lib/python3/dist-packages/granq/$file" ] || { echo "missing: granq/$file"; exit 1; }
+done
 echo "installed and checked under $stage"

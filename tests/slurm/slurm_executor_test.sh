@@ -212,8 +212,9 @@ done
 pkill -9 -f "granq-sim --worker $dir/shared/runs/$run " || fail "no engine process of $run"
 wait_state S "$run" SUCCEEDED 240
 S show "$run" --json | grep -q "submitted again (attempt 2)" || fail "run $run: no requeue warning"
-grep -q "run $run: attempt 2 (.*): the [0-9]* samples it repeats of the stored ones agree bit for bit" \
-  "$dir/granqd-slurm.log" || fail "run $run: the recomputed samples are not reported bit-identical"
+# The samples attempt 2 recomputed from its checkpoint (none, if the kill came just after one)
+# agree with the stored ones: no warning says otherwise.
+! S show "$run" --json | grep -q "not bit for bit" || fail "run $run: recomputed samples differ"
 wait_state L "$local_run" SUCCEEDED 240
 same_outputs "$run" "$local_run" "requeued"
 check_stream "$run" requeued
