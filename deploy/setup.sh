@@ -39,6 +39,8 @@ if ((run_tests)); then PACKAGES+=(chromium); fi
 if ((run_tests)); then PACKAGES+=(python3-ase); fi
 # The Python client's tests (CTest PythonClient): its dependencies and pytest.
 if ((run_tests)); then PACKAGES+=(python3-grpcio python3-protobuf python3-pandas python3-pytest); fi
+# The example notebook, executed by CTest PythonNotebookRuns.
+if ((run_tests)); then PACKAGES+=(python3-nbconvert python3-ipykernel python3-matplotlib); fi
 # CTest SlurmDevClusterRunsJobs brings up the one-node cluster of deploy/slurm/dev-cluster.sh.
 if ((run_tests)); then PACKAGES+=(slurmctld slurmd slurm-client munge); fi
 missing=()

@@ -38,6 +38,12 @@ add_test(NAME PythonClient
 set_tests_properties(PythonClient PROPERTIES TIMEOUT 300
   ENVIRONMENT "PYTHONPATH=${PROJECT_BINARY_DIR}/python;GRANQ_BIN=${PROJECT_BINARY_DIR}/bin")
 
+# The example notebook client/python/examples/cooling.ipynb, executed against a real granqd.
+add_test(NAME PythonNotebookRuns
+  COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/python/run_notebook.sh ${PROJECT_SOURCE_DIR}
+          ${PROJECT_BINARY_DIR})
+set_tests_properties(PythonNotebookRuns PROPERTIES TIMEOUT 600)
+
 # The development Slurm cluster of deploy/slurm/dev-cluster.sh comes up, runs batch and array
 # jobs with Slurm's states and exit codes, and goes down without leaving a daemon. Needs root.
 add_test(NAME SlurmDevClusterRunsJobs

@@ -37,8 +37,14 @@ add_custom_command(
   OUTPUT ${GRANQ_PYTHON_DIR}/granq/v1/__init__.py
   COMMAND ${CMAKE_COMMAND} -E touch ${GRANQ_PYTHON_DIR}/granq/v1/__init__.py
   DEPENDS ${generated})
+add_custom_command(
+  OUTPUT ${GRANQ_PYTHON_DIR}/pyproject.toml
+  COMMAND ${CMAKE_COMMAND} -E copy ${CMAKE_CURRENT_SOURCE_DIR}/pyproject.toml
+          ${GRANQ_PYTHON_DIR}/pyproject.toml
+  DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/pyproject.toml)
 add_custom_target(granq_python ALL
-  DEPENDS ${generated} ${copied} ${GRANQ_PYTHON_DIR}/granq/v1/__init__.py)
+  DEPENDS ${generated} ${copied} ${GRANQ_PYTHON_DIR}/granq/v1/__init__.py
+          ${GRANQ_PYTHON_DIR}/pyproject.toml)
 # Debian's python3 looks in /usr/lib/python3/dist-packages; under /usr/local that is
 # lib/python3/dist-packages too.
 install(DIRECTORY ${GRANQ_PYTHON_DIR}/granq DESTINATION lib/python3/dist-packages
