@@ -21,6 +21,7 @@
 #include "spec/field_error.h"
 #include "spec/spec_defaults.h"
 #include "spec/validate.h"
+#include "spec_test_support.h"
 #include "wire/spec_json.h"
 
 namespace granq::spec {
@@ -28,20 +29,12 @@ namespace {
 
 using granq::FieldError;
 using granq::v1::RunSpec;
+using test_support::MinimalSpec;
 
 std::string Describe(const std::vector<FieldError>& errors) {
   std::string text;
   for (const FieldError& e : errors) text += "\n  " + e.Message();
   return text.empty() ? " (none)" : text;
-}
-
-// The smallest valid spec: N, packing fraction, one stop condition.
-RunSpec MinimalSpec() {
-  RunSpec spec;
-  spec.set_particles(100);
-  spec.set_packing_fraction(0.1);
-  spec.mutable_stop()->set_time(10.0);
-  return spec;
 }
 
 // A charged gas at packing fraction 0.1 (the measurements' setting), defaults applied.

@@ -25,6 +25,7 @@
 #include "spec/overlap.h"
 #include "spec/spec_defaults.h"
 #include "spec/validate.h"
+#include "spec_test_support.h"
 #include "wire/spec_json.h"
 
 namespace granq::spec {
@@ -35,6 +36,7 @@ namespace {
 
 using granq::FieldError;
 using granq::v1::RunSpec;
+using test_support::MinimalSpec;
 
 constexpr double kInf = std::numeric_limits<double>::infinity();
 constexpr double kNan = std::numeric_limits<double>::quiet_NaN();
@@ -79,15 +81,6 @@ RunSpec LatticeSpec(int n, double spacing) {
       }
     }
   }
-  spec.mutable_stop()->set_time(10.0);
-  return spec;
-}
-
-// The smallest valid spec: N, packing fraction, one stop condition.
-RunSpec MinimalSpec() {
-  RunSpec spec;
-  spec.set_particles(100);
-  spec.set_packing_fraction(0.1);
   spec.mutable_stop()->set_time(10.0);
   return spec;
 }

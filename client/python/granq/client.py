@@ -27,34 +27,21 @@ _ENDED = ("SUCCEEDED", "FAILED", "CANCELLED")
 _RECONNECT_SECONDS = 60.0
 
 
-def _spec_message(spec):
-    """A RunSpec from a RunSpec, a dict (protobuf's JSON mapping) or the path of a JSON file."""
-    if isinstance(spec, run_spec_pb2.RunSpec):
-        return spec
-    if isinstance(spec, (str, os.PathLike)):
-        with open(spec, encoding="utf-8") as f:
-            spec = json.load(f)
-    if not isinstance(spec, dict):
-        raise TypeError("spec: a dict, the path of a JSON file or a granq.v1.RunSpec")
+def _message(value, message_type, what):
+    """A message of message_type from itself, a dict (protobuf's JSON mapping) or the path of a
+    JSON file; `what` names the argument in errors."""
+    if isinstance(value, message_type):
+        return value
+    if isinstance(value, (str, os.PathLike)):
+        with open(value, encoding="utf-8") as f:
+            value = json.load(f)
+    if not isinstance(value, dict):
+        raise TypeError(f"{what}: a dict, the path of a JSON file or a "
+                        f"{message_type.DESCRIPTOR.full_name}")
     try:
-        return json_format.ParseDict(spec, run_spec_pb2.RunSpec())
+        return json_format.ParseDict(value, message_type())
     except json_format.ParseError as e:
-        raise GranqError(f"spec: {e}") from None
-
-
-def _study_message(study):
-    """A StudySpec from a StudySpec, a dict or the path of a JSON file (docs/studies.md)."""
-    if isinstance(study, study_pb2.StudySpec):
-        return study
-    if isinstance(study, (str, os.PathLike)):
-        with open(study, encoding="utf-8") as f:
-            study = json.load(f)
-    if not isinstance(study, dict):
-        raise TypeError("study: a dict, the path of a JSON file or a granq.v1.StudySpec")
-    try:
-        return json_format.ParseDict(study, study_pb2.StudySpec())
-    except json_format.ParseError as e:
-        raise GranqError(f"study: {e}") from None
+        raise GranqError(f"{what}: {e}") from None
 
 
 class Client:
@@ -94,36 +81,33 @@ class Client:
         except grpc.RpcError as e:
             raise from_rpc_error(e) from None
 
+    def _submit(self, method, request):
+        """A submit, retried with its request_id while granqd cannot be reached."""
+        deadline = time.monotonic() + _RECONNECT_SECONDS
+        while True:
+            try:
+                return self._call(method, request)
+            except Unavailable:
+                if time.monotonic() > deadline:
+                    raise
+                time.sleep(0.5)
+
     def submit(self, spec, request_id=None):
         """Submits a run (a dict, a JSON file's path or a RunSpec) and returns its Run.
 
         The submit is idempotent: it is retried with the same request_id while granqd cannot be
         reached (up to a minute), so a reply lost to a restart never makes a second run.
         """
-        request = pb.SubmitRunRequest(spec=_spec_message(spec),
+        request = pb.SubmitRunRequest(spec=_message(spec, run_spec_pb2.RunSpec, "spec"),
                                       request_id=request_id or str(uuid.uuid4()))
-        deadline = time.monotonic() + _RECONNECT_SECONDS
-        while True:
-            try:
-                return Run(self, self._call("SubmitRun", request))
-            except Unavailable:
-                if time.monotonic() > deadline:
-                    raise
-                time.sleep(0.5)
+        return Run(self, self._submit("SubmitRun", request))
 
     def submit_study(self, study, request_id=None):
         """Submits a study (a dict, a JSON file's path or a StudySpec; docs/studies.md) and
         returns its Study; idempotent and retried like submit()."""
-        request = pb.SubmitStudyRequest(study=_study_message(study),
+        request = pb.SubmitStudyRequest(study=_message(study, study_pb2.StudySpec, "study"),
                                         request_id=request_id or str(uuid.uuid4()))
-        deadline = time.monotonic() + _RECONNECT_SECONDS
-        while True:
-            try:
-                return Study(self, self._call("SubmitStudy", request))
-            except Unavailable:
-                if time.monotonic() > deadline:
-                    raise
-                time.sleep(0.5)
+        return Study(self, self._submit("SubmitStudy", request))
 
     def study(self, study_id):
         """The study with this id, with its counts per point."""
