@@ -49,6 +49,7 @@ add_library(granq_engine STATIC
   granq/checkpoint.cc
   granq/collision/collision_operator.cc
   granq/collision/contact_detector.cc
+  granq/collision/contact_time_drift.cc
   granq/coulomb/column_fft.cc
   granq/coulomb/coulomb_solver.cc
   granq/coulomb/ewald_coulomb.cc

@@ -23,6 +23,7 @@
 #include <variant>
 
 #include "granq/cli/command_line.h"
+#include "granq/cli/openmp_waits.h"
 #include "granq/formats/files.h"
 #include "granq/v1/wire_limits.h"
 #include "http/http_server.h"
@@ -255,6 +256,7 @@ std::variant<Options, int> Parse(int argc, char** argv) {
 }  // namespace
 
 int main(int argc, char** argv) {
+  granq::EnsureOpenMpWaits(argv);  // libgomp's spin count, before any OpenMP region
   const auto parsed = Parse(argc, argv);
   if (const int* code = std::get_if<int>(&parsed)) return *code;
   const Options* options = &std::get<Options>(parsed);

@@ -1,5 +1,6 @@
 #include "service/from_run.h"
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <limits>
@@ -49,8 +50,32 @@ Status ResolveFromRun(const JobManager& manager, granq::v1::RunSpec* spec, std::
             "diameter = " + std::to_string(diameter) + ": must equal the diameter " +
                 std::to_string(snapshot.diameter) + " of initial.fromRun"};
   }
+  // output.rdfMaxDistance as ApplyDefaults resolved it for the given box (or unset: no box)
+  // follows the snapshot's box, which may differ in the last digits; one of the user's stays,
+  // at most half that box.
+  const auto default_r_max = granq::spec::RdfMaxDistanceByDefault(*spec);
+  auto* output = spec->mutable_output();
+  const bool default_rule = !output->has_rdf_max_distance() ||
+                            (default_r_max && output->rdf_max_distance() == *default_r_max);
+  const double half_box = 0.5 * snapshot.box_length;
+  if (!default_rule && output->rdf_max_distance() > half_box * (1.0 + 1e-9)) {
+    char text[160];
+    std::snprintf(text, sizeof text,
+                  "output.rdfMaxDistance = %.17g: must be (0, %.6g] (half the box side of "
+                  "initial.fromRun)",
+                  output->rdf_max_distance(), half_box);
+    return {StatusCode::kInvalidArgument, text};
+  }
   spec->clear_packing_fraction();
   spec->set_box_length(snapshot.box_length);
+  if (default_rule) {
+    output->clear_rdf_max_distance();
+    if (const auto r_max = granq::spec::RdfMaxDistanceByDefault(*spec)) {
+      output->set_rdf_max_distance(*r_max);
+    }
+  } else {
+    output->set_rdf_max_distance(std::min(output->rdf_max_distance(), half_box));
+  }
   *xyz_out = std::move(stored.value.xyz);
   return Status::Ok();
 }

@@ -3,6 +3,7 @@
 #include "granq/error.h"
 #include "granq/formats/extended_xyz.h"
 #include "granq/formats/files.h"
+#include "granq/interrupt.h"
 #include "granq/simulation.h"
 #include "service/from_run.h"
 #include "service/log.h"
@@ -128,6 +129,8 @@ RunRelease LocalExecutor::Execute(Run run, ActiveRun& active) {
     granq::SimulationConfig config = granq::spec::ToSimulationConfig(*spec);
     // The run's cores are its engine threads; results do not depend on them.
     config.threads = std::max(1, active.cores);
+    // A cancel or a shutdown stops long computations too: building a large run, a g(r) sample.
+    const granq::ScopedStopToken stop(active.control.stop_token());
     std::unique_ptr<granq::Simulation> sim;
     if (auto checkpoint = store.LatestArtifact(run.id(), "checkpoint")) {
       std::string bytes;
@@ -186,11 +189,13 @@ RunRelease LocalExecutor::Execute(Run run, ActiveRun& active) {
         host_->Finish(run, granq::v1::CANCELLED, "", policy);
         break;
       case granq::RunOutcome::kSuspended:
-        // Shutdown: resumes from the checkpoint just written when granqd starts again.
+        // Shutdown: resumes from its last checkpoint when granqd starts again (the one just
+        // written, or an earlier one if a long g(r) sample was interrupted).
         run.set_state(granq::v1::QUEUED);
         RunWithRetry([&] { store.UpdateRun(run); }, policy);
         Log(LogLevel::kInfo,
-            "run %s checkpointed at step %lld for the shutdown; it resumes at the next start",
+            "run %s stopped at step %lld for the shutdown; it resumes from its last checkpoint "
+            "at the next start",
             run.id().c_str(), static_cast<long long>(run.step()));
         return RunRelease::kSuspended;
     }
@@ -199,6 +204,21 @@ RunRelease LocalExecutor::Execute(Run run, ActiveRun& active) {
     // RUNNING), which the next start resumes from its last recorded checkpoint.
     Log(LogLevel::kWarning, "run %s left to resume at the next start: %s", run.id().c_str(),
         e.what());
+  } catch (const granq::Interrupted&) {
+    // Cancelled, or shut down, while the run was being built (nothing emitted yet).
+    try {
+      if (active.control.cancel) {
+        host_->Finish(run, granq::v1::CANCELLED, "", policy);
+      } else {
+        run.set_state(granq::v1::QUEUED);
+        RunWithRetry([&] { store.UpdateRun(run); }, policy);
+        Log(LogLevel::kInfo, "run %s stopped before its first step for the shutdown",
+            run.id().c_str());
+        return RunRelease::kSuspended;
+      }
+    } catch (const WritesAbandoned&) {
+      return RunRelease::kEnded;  // shutting down: RUNNING in the store, resumed at next start
+    }
   } catch (const granq::CheckpointError& e) {
     host_->Finish(run, granq::v1::FAILED, std::string("cannot resume from checkpoint: ") + e.what(),
                   policy);

@@ -46,9 +46,11 @@
 #include <variant>
 
 #include "granq/cli/command_line.h"
+#include "granq/cli/openmp_waits.h"
 #include "granq/error.h"
 #include "granq/formats/csv.h"
 #include "granq/formats/extended_xyz.h"
+#include "granq/interrupt.h"
 #include "granq/io/output_directory.h"
 #include "granq/run_driver.h"
 #include "granq/simulation.h"
@@ -69,7 +71,8 @@ constexpr char kFooter[] =
     "Writes DIR/spec.json (the spec with its defaults), DIR/telemetry.csv, DIR/rdf.csv,\n"
     "DIR/snapshots/*.xyz, DIR/checkpoints/checkpoint.bin and DIR/warnings.log "
     "(docs/interfaces.md).\n"
-    "SIGINT/SIGTERM write a checkpoint and stop; --resume DIR continues bit for bit.\n"
+    "SIGINT/SIGTERM write a checkpoint and stop (within a long g(r) sample: stop at once, the\n"
+    "last checkpoint kept); --resume DIR continues bit for bit.\n"
     "--study STUDY.json --out DIR [--jobs K]: every run of a study, then its report.\n"
     "--worker DIR [--attempt K]: DIR/spec.json as a Slurm job of granqd, into the run journal\n"
     "DIR/attempt-K/ (docs/slurm.md); SIGTERM/SIGINT suspend it (exit 143), SIGUSR1 cancels it.\n"
@@ -391,8 +394,15 @@ int Run(const Options& options) {
   std::printf("wrote %s/telemetry.csv, %s/rdf.csv, %s/snapshots/, %s\n", dir.c_str(), dir.c_str(),
               dir.c_str(), checkpoint.c_str());
   if (outcome == granq::RunOutcome::kSuspended) {
-    std::fprintf(stderr, "granq-sim: interrupted; continue with: granq-sim --resume %s\n",
-                 dir.c_str());
+    // A signal within a long g(r) sample leaves the last checkpoint as it was.
+    if (fs::exists(checkpoint)) {
+      std::fprintf(stderr, "granq-sim: interrupted; continue with: granq-sim --resume %s\n",
+                   dir.c_str());
+    } else {
+      std::fprintf(stderr,
+                   "granq-sim: interrupted before the first checkpoint; nothing to resume "
+                   "(run the same command again)\n");
+    }
     return 130;
   }
   return 0;
@@ -725,8 +735,8 @@ int RunWorker(const Options& options) {
   using granq::v1::JournalEnd;
   const fs::path dir = options.worker_dir;
   const fs::path attempt_dir = dir / ("attempt-" + std::to_string(options.attempt));
-  // Signals from now on only set flags; DriveRun looks at them between steps (a signal during
-  // the setup stops the run at its first step boundary).
+  // Signals from now on only set flags, which the setup and DriveRun look at: between steps,
+  // and within long computations (interrupt.h).
   static granq::RunControl control;  // outlives every signal
   g_control = &control;
   struct sigaction action {};
@@ -774,6 +784,8 @@ int RunWorker(const Options& options) {
   }
   const fs::path resume = dir / "resume.bin", initial = dir / "initial.xyz";
   try {
+    // Building a large run (placement, tuning) stops within a second of a signal too.
+    const granq::ScopedStopToken stop(control.stop_token());
     granq::SimulationConfig config =
         granq::spec::ToSimulationConfig(granq::spec::ApplyDefaults(spec));
     config.threads = WorkerThreads(options.threads);
@@ -800,6 +812,23 @@ int RunWorker(const Options& options) {
       }
       simulation.emplace(config);
     }
+  } catch (const granq::Interrupted&) {
+    // Signalled while the run was being built: nothing to keep. The end record says so, at
+    // step 0 since this attempt reached none; a suspended run goes on from resume.bin, if
+    // any, as before.
+    const bool cancelled = control.cancel;
+    try {
+      open_journal();
+      journal->WriteEnd(cancelled ? JournalEnd::CANCELLED : JournalEnd::SUSPENDED, 0);
+    } catch (const std::exception& e) {
+      std::fprintf(stderr, "granq-sim: cannot write the journal's end record: %s\n", e.what());
+      return 1;
+    }
+    if (!options.quiet) {
+      std::printf("granq-sim: %s before the first step; journal %s\n",
+                  cancelled ? "cancelled" : "suspended", journal->journal_path().c_str());
+    }
+    return cancelled ? 0 : 128 + SIGTERM;
   } catch (const granq::ConfigError& e) {
     return fail(std::string("cannot run this spec: ") + e.what(), 2);
   } catch (const std::exception& e) {
@@ -871,6 +900,7 @@ int RunWorker(const Options& options) {
 }  // namespace
 
 int main(int argc, char** argv) {
+  granq::EnsureOpenMpWaits(argv);  // libgomp's spin count, before any OpenMP region
   const auto parsed = ParseArgs(argc, argv);
   if (const int* code = std::get_if<int>(&parsed)) return *code;
   try {

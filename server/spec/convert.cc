@@ -1,5 +1,7 @@
 #include "spec/convert.h"
 
+#include <cmath>
+
 #include "spec/spec_defaults.h"
 
 namespace granq::spec {
@@ -14,6 +16,11 @@ granq::CoulombMethod ToCoulombMethod(granq::v1::CoulombMethod method) {
     default:  // UNSPECIFIED means MINIMUM_IMAGE
       return granq::CoulombMethod::kMinimumImage;
   }
+}
+
+granq::CollisionDetection ToCollisionDetection(granq::v1::CollisionDetection detection) {
+  return detection == granq::v1::CONTACT_TIME ? granq::CollisionDetection::kContactTime
+                                              : granq::CollisionDetection::kOverlap;
 }
 
 }  // namespace
@@ -38,6 +45,7 @@ granq::SimulationConfig ToSimulationConfig(const granq::v1::RunSpec& spec) {
       spec.coulomb().has_accuracy() ? spec.coulomb().accuracy() : kDefaultCoulombAccuracy;
   config.time_step = spec.has_time_step() ? spec.time_step() : kDefaultTimeStep;
   config.max_overlap = spec.has_max_overlap() ? spec.max_overlap() : kDefaultMaxOverlap;
+  config.collision_detection = ToCollisionDetection(spec.collision_detection());
 
   const auto& stop = spec.stop();
   config.stop.time = stop.has_time() ? stop.time() : -1.0;
@@ -50,6 +58,7 @@ granq::SimulationConfig ToSimulationConfig(const granq::v1::RunSpec& spec) {
   config.output.rdf_bins = output.has_rdf_bins() ? output.rdf_bins() : kDefaultRdfBins;
   config.output.rdf_every = output.has_rdf_every() ? output.rdf_every() : kDefaultRdfEvery;
   config.output.rdf_window = output.has_rdf_window() ? output.rdf_window() : kDefaultRdfWindow;
+  config.output.rdf_max_distance = output.has_rdf_max_distance() ? output.rdf_max_distance() : 0.0;
   config.output.snapshot_every =
       output.has_snapshot_every() ? output.snapshot_every() : kDefaultSnapshotEvery;
   config.output.checkpoint_every =
@@ -78,7 +87,13 @@ granq::v1::RunSpec ApplyDefaults(const granq::v1::RunSpec& spec) {
   }
   if (!result.has_temperature()) result.set_temperature(kDefaultTemperature);
   if (!result.has_time_step()) result.set_time_step(kDefaultTimeStep);
-  if (!result.has_max_overlap()) result.set_max_overlap(kDefaultMaxOverlap);
+  if (result.collision_detection() == granq::v1::COLLISION_DETECTION_UNSPECIFIED) {
+    result.set_collision_detection(granq::v1::OVERLAP);
+  }
+  // maxOverlap bounds the step of OVERLAP only (CONTACT_TIME has no overlaps to bound).
+  if (!result.has_max_overlap() && result.collision_detection() == granq::v1::OVERLAP) {
+    result.set_max_overlap(kDefaultMaxOverlap);
+  }
 
   auto* coulomb = result.mutable_coulomb();
   if (coulomb->method() == granq::v1::COULOMB_METHOD_UNSPECIFIED) {
@@ -99,7 +114,27 @@ granq::v1::RunSpec ApplyDefaults(const granq::v1::RunSpec& spec) {
   if (!output->has_rdf_window()) output->set_rdf_window(kDefaultRdfWindow);
   if (!output->has_snapshot_every()) output->set_snapshot_every(kDefaultSnapshotEvery);
   if (!output->has_checkpoint_every()) output->set_checkpoint_every(kDefaultCheckpointEvery);
+  if (!output->has_rdf_max_distance()) {
+    if (const auto r_max = RdfMaxDistanceByDefault(result)) output->set_rdf_max_distance(*r_max);
+  }
   return result;
+}
+
+std::optional<double> RdfMaxDistanceByDefault(const granq::v1::RunSpec& spec) {
+  if (spec.particles() < 1 || spec.has_box_length() == spec.has_packing_fraction()) {
+    return std::nullopt;
+  }
+  // The engine's resolution (granq::RdfMaxDistance) of the config this spec converts to.
+  granq::SimulationConfig config;
+  config.particles = spec.particles();
+  config.diameter = spec.has_diameter() ? spec.diameter() : kDefaultDiameter;
+  config.box_length = spec.has_box_length() ? spec.box_length() : 0.0;
+  config.packing_fraction = spec.has_packing_fraction() ? spec.packing_fraction() : 0.0;
+  config.charge = spec.has_charge() ? spec.charge() : kDefaultCharge;
+  config.coulomb_method = ToCoulombMethod(spec.coulomb().method());
+  const double box = granq::BoxLength(config);
+  if (!(box > 0.0) || !std::isfinite(box)) return std::nullopt;
+  return granq::RdfMaxDistance(config);
 }
 
 void FillInitialState(const granq::Snapshot& snapshot, granq::SimulationConfig* config) {

@@ -2,6 +2,8 @@
 // spec with its defaults spelled out. The defaults are those of spec_defaults.h. Thread-safe.
 #pragma once
 
+#include <optional>
+
 #include "granq/config.h"
 #include "granq/formats/records.h"
 #include "granq/v1/run_spec.pb.h"
@@ -18,7 +20,13 @@ namespace granq::spec {
 // stop.*) and friction (whose default, no cap, is written by leaving it unset) are left as they
 // are. ToSimulationConfig gives the same config for the result as for `spec`, and the result
 // validates whenever `spec` does.
+// output.rdfMaxDistance, when unset, is resolved by the default rule for the spec's box; a spec
+// continuing another run without a box keeps it unset until the box is known.
 [[nodiscard]] granq::v1::RunSpec ApplyDefaults(const granq::v1::RunSpec& spec);
+
+// The default rule's output.rdfMaxDistance (DefaultRdfMaxDistance, granq/model/defaults.h) for
+// `spec`, whatever it sets: nullopt when its box does not follow from its fields.
+[[nodiscard]] std::optional<double> RdfMaxDistanceByDefault(const granq::v1::RunSpec& spec);
 
 // The snapshot's positions, velocities (and spins, for rough spheres) as config's initial state:
 // how a run continues from another run's snapshot (initial.fromRun), in granqd and in a job.

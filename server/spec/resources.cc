@@ -11,6 +11,7 @@
 #include "granq/coulomb/ewald_coulomb.h"
 #include "granq/coulomb/pppm_tuning.h"
 #include "granq/model/kinetics.h"
+#include "granq/observe/radial_distribution.h"
 #include "granq/periodic_box.h"
 #include "spec/spec_defaults.h"
 
@@ -57,6 +58,9 @@ constexpr double kAllPairsBytesPerParticle = 8.0 * 3 * 33;
 // Inline initial arrays or a fromRun snapshot read at the start: 288 B measured (N = 97336,
 // inline positions and velocities).
 constexpr double kInitialStateBytesPerParticle = 320;
+// A g(r) sample's copy of the coordinates (24 B), their cells (4 B) and the cell offsets (at
+// most one cell per particle).
+constexpr double kRdfBytesPerParticle = 40;
 
 // ---- Time, in seconds on one thread ----
 // Per particle and step without Coulomb forces (integration, cells, collisions, telemetry):
@@ -72,8 +76,12 @@ constexpr double kPppmSecondsPerParticle = 2.0e-6;
 // Ewald and PPPM at a finer accuracy than 1e-4 cost (ln accuracy / ln 1e-4)^2 as much:
 // measured 1.8 (both) at 1e-6, 2.8 (Ewald) and 4.2 (PPPM) at 1e-8.
 constexpr double kReferenceAccuracy = 1e-4;
-// g(r), per pair and sample (all N (N - 1) / 2 pairs): 18-20 ns measured (N = 10^4, 3 x 10^4).
-constexpr double kRdfSecondsPerPair = 25e-9;
+// g(r), per sample: all N (N - 1) / 2 pairs, 1.4-2.0 ns each measured (N = 10^4, AVX-512; the
+// builds of the kernel for older CPUs have narrower vectors); or on linked cells, per pair
+// within r_max, 0.5 N n (4 pi / 3) r_max^3 of them: 6.0-7.4 ns measured (N = 10^5 .. 10^6,
+// default r_max, 3.7 candidates per pair binned). BM_RadialDistribution (tests/benchmarks).
+constexpr double kRdfSecondsPerPair = 5e-9;
+constexpr double kRdfSecondsPerNeighbourPair = 15e-9;
 // Per telemetry sample, per particle.
 constexpr double kSampleSecondsPerParticle = 1.0e-6;
 // Per snapshot or checkpoint written, per particle.
@@ -213,6 +221,31 @@ double StepSeconds(const RunSpec& spec) {
   return per_particle * n;
 }
 
+// Seconds of one g(r) sample on one thread, the largest over the possible boxes: the pairs
+// within r_max when RadialDistribution searches cells, else all pairs.
+double RdfSampleSeconds(const RunSpec& spec) {
+  const int64_t particles = Particles(spec);
+  const double n = static_cast<double>(particles);
+  const auto method = spec.coulomb().method();
+  const bool all_pairs_forces =
+      Charged(spec) && method != granq::v1::EWALD && method != granq::v1::PPPM;
+  double seconds = 0.0;
+  for (const double length : BoxSides(spec)) {
+    const double half = 0.5 * length;
+    const double r_max = spec.output().has_rdf_max_distance()
+                             ? std::min(spec.output().rdf_max_distance(), half)
+                             : DefaultRdfMaxDistance(particles, length, all_pairs_forces);
+    double sample = kRdfSecondsPerPair * 0.5 * n * (n - 1.0);
+    if (RadialDistribution::UsesCells(length, r_max, particles)) {
+      const double density = n / (length * length * length);
+      sample = kRdfSecondsPerNeighbourPair * 0.5 * n * density * 4.0 * std::numbers::pi / 3.0 *
+               r_max * r_max * r_max;
+    }
+    seconds = std::max(seconds, sample);
+  }
+  return seconds;
+}
+
 // How many times something done every `every` steps (0 = never) happens in `steps` steps.
 double Occurrences(int64_t steps, int64_t every) {
   if (every <= 0) return 0.0;
@@ -269,7 +302,7 @@ double EstimatePeakBytes(const RunSpec& spec, int cores) {
     // The g(r) window of `rdfWindow` samples, the running total and one histogram per thread.
     const double bins = output.has_rdf_bins() ? output.rdf_bins() : kDefaultRdfBins;
     const double window = output.has_rdf_window() ? output.rdf_window() : kDefaultRdfWindow;
-    bytes += 8.0 * bins * (window + std::max(cores, 1) + 1.0);
+    bytes += 8.0 * bins * (window + std::max(cores, 1) + 1.0) + kRdfBytesPerParticle * n;
   }
   return bytes;
 }
@@ -308,11 +341,9 @@ double EstimateSeconds(const RunSpec& spec, int cores) {
         steps, output.has_telemetry_every() ? output.telemetry_every() : kDefaultTelemetryEvery);
   }
   work += (samples + 1.0) * kSampleSecondsPerParticle * n;
-  // g(r): every rdfEvery steps, all pairs.
+  // g(r): every rdfEvery steps.
   const int64_t rdf_every = output.has_rdf_every() ? output.rdf_every() : kDefaultRdfEvery;
-  if (rdf_every > 0) {
-    work += (Occurrences(steps, rdf_every) + 1.0) * kRdfSecondsPerPair * 0.5 * n * (n - 1.0);
-  }
+  if (rdf_every > 0) work += (Occurrences(steps, rdf_every) + 1.0) * RdfSampleSeconds(spec);
   // Snapshots and checkpoints, each with a final one.
   const double outputs =
       Occurrences(steps,

@@ -287,6 +287,15 @@ class Validator {
     CheckDouble("timeStep", spec_.has_time_step(), spec_.time_step(), kTimeStepRange,
                 " (0 = adaptive)");
     CheckDouble("maxOverlap", spec_.has_max_overlap(), spec_.max_overlap(), kMaxOverlapRange);
+    const int detection = spec_.collision_detection();
+    if (!granq::v1::CollisionDetection_IsValid(detection)) {
+      Add("collisionDetection", std::to_string(detection),
+          "OVERLAP or CONTACT_TIME (or unset: OVERLAP)");
+    }
+    if (detection == granq::v1::CONTACT_TIME && spec_.has_max_overlap()) {
+      Add("maxOverlap", FormatValue(spec_.max_overlap()),
+          "unset with collisionDetection CONTACT_TIME (contacts are exact, no overlap to bound)");
+    }
   }
 
   void CheckStop() {
@@ -324,10 +333,33 @@ class Validator {
                  " (0 = no g(r))");
     CheckInteger("output.rdfWindow", output.has_rdf_window(), output.rdf_window(), 0, kMaxRdfWindow,
                  " (0 = average over all samples)");
+    if (output.has_rdf_max_distance()) CheckRdfMaxDistance(output.rdf_max_distance());
     CheckInteger("output.snapshotEvery", output.has_snapshot_every(), output.snapshot_every(), 0,
                  kMaxPeriod, " (0 = final snapshot only)");
     CheckInteger("output.checkpointEvery", output.has_checkpoint_every(), output.checkpoint_every(),
                  0, kMaxPeriod, " (0 = final checkpoint only)");
+  }
+
+  // (0, L/2]: minimum image sees pairs up to half the box side. L/2 computed elsewhere may
+  // differ in the last bits (another cbrt): up to 1e-12 above passes, and the engine takes L/2
+  // (granq::RdfMaxDistance). Without a known box (other fields invalid, or the box of
+  // initial.fromRun) only (0, inf).
+  void CheckRdfMaxDistance(double value) {
+    const bool positive = std::isfinite(value) && value > 0.0;
+    if (!box_length_) {
+      if (!positive) Add("output.rdfMaxDistance", FormatValue(value), "> 0, finite");
+      return;
+    }
+    const double half = 0.5 * *box_length_;
+    if (positive && value <= half * (1.0 + 1e-12)) return;
+    // 6 digits, rounded down if need be, so that the bound shown is itself allowed.
+    char text[40];
+    std::snprintf(text, sizeof text, "%.6g", half);
+    if (std::strtod(text, nullptr) > half) {
+      std::snprintf(text, sizeof text, "%.6g", half * (1 - 5e-6));
+    }
+    Add("output.rdfMaxDistance", FormatValue(value),
+        std::string("(0, ") + text + "] (half the box side)");
   }
 
   void CheckInitial() {

@@ -106,6 +106,14 @@ uint64_t Fingerprint(const SimulationConfig& c) {
   w.Put(c.output.rdf_bins);
   w.Put(c.output.rdf_every);
   w.Put(c.output.rdf_window);
+  // Fields added later enter only when they differ from their default, so that checkpoints
+  // written before them keep their fingerprint.
+  if (c.collision_detection != CollisionDetection::kOverlap) {
+    w.Put(static_cast<int32_t>(c.collision_detection));
+  }
+  // The g(r) range as resolved (an unset one follows the default rule); L/2 is what every run
+  // used before it could be chosen.
+  if (const double r_max = RdfMaxDistance(c); r_max != 0.5 * BoxLength(c)) w.Put(r_max);
   auto put_doubles = [&](const std::vector<double>& v) {
     w.Put<uint64_t>(v.size());
     w.str().append(reinterpret_cast<const char*>(v.data()), sizeof(double) * v.size());
@@ -179,8 +187,21 @@ Simulation::Simulation(SimulationConfig config, std::string_view checkpoint)
 
   Setup();
   Reader p(payload);
-  if (p.Get<uint64_t>() != Fingerprint(config_)) {
-    throw CheckpointError("checkpoint belongs to a run with other parameters");
+  if (const uint64_t fingerprint = p.Get<uint64_t>(); fingerprint != Fingerprint(config_)) {
+    // A run whose g(r) range is the default rule's, checkpointed before there was a rule (every
+    // run went to L/2), goes on to L/2: its histogram has those bins.
+    SimulationConfig by_rule = config_, half_box = config_;
+    by_rule.output.rdf_max_distance = 0.0;
+    half_box.output.rdf_max_distance = 0.5 * box_.length;
+    if (RdfMaxDistance(config_) != RdfMaxDistance(by_rule) ||
+        fingerprint != Fingerprint(half_box)) {
+      throw CheckpointError("checkpoint belongs to a run with other parameters");
+    }
+    config_ = std::move(half_box);
+    rdf_ = MakeRdf(config_);
+    pending_warnings_.emplace_back(
+        "g(r) goes on up to L/2, as it began: the run was checkpointed before the default "
+        "output.rdfMaxDistance (4 mean spacings at this N)");
   }
   step_ = p.Get<int64_t>();
   time_ = p.Get<double>();

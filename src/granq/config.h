@@ -3,6 +3,7 @@
 // Units: Gaussian with k_B = 1 (docs/physics.md, Model); lengths in any unit, usually d = 1.
 #pragma once
 
+#include <algorithm>
 #include <cstdint>
 #include <limits>
 #include <string>
@@ -14,6 +15,11 @@
 namespace granq {
 
 enum class CoulombMethod { kMinimumImage, kEwald, kPppm };
+
+// How collisions are found within a step (docs/physics.md, Collision detection). kOverlap: the
+// seed's, approaching overlapping pairs after the drift. kContactTime: every contact within the
+// drift at its exact time, in time order.
+enum class CollisionDetection { kOverlap, kContactTime };
 
 // The force kernels the Coulomb solvers run, where they have several per instruction set.
 // kAuto: the fastest this CPU has (AVX-512 where available). kPortable: what a CPU without
@@ -34,7 +40,9 @@ struct StopCondition {
 // Output periods, in steps. 0 disables the output (telemetry: 0 = only first and last sample).
 struct OutputSchedule {
   int64_t telemetry_every = kDefaultTelemetryEvery;
-  int rdf_bins = kDefaultRdfBins;        // histogram bins over [0, L/2]
+  int rdf_bins = kDefaultRdfBins;  // histogram bins over [0, rdf_max_distance]
+  // Largest r of g(r), <= L/2; 0 = the default rule (DefaultRdfMaxDistance).
+  double rdf_max_distance = 0.0;
   int64_t rdf_every = kDefaultRdfEvery;  // 0 = no g(r)
   int rdf_window = kDefaultRdfWindow;    // g(r) averages the last rdf_window samples; 0 = all
   int64_t snapshot_every = kDefaultSnapshotEvery;  // 0 = only the final snapshot
@@ -65,6 +73,7 @@ struct SimulationConfig {
   double coulomb_accuracy = kDefaultCoulombAccuracy;  // relative RMS force error (Ewald, PPPM)
   double time_step = kDefaultTimeStep;                // 0 = adaptive (docs/physics.md, Algorithm)
   double max_overlap = kDefaultMaxOverlap;            // largest overlap allowed, in units of d
+  CollisionDetection collision_detection = CollisionDetection::kOverlap;
   StopCondition stop;
   OutputSchedule output;
   // Inline initial state, flat [x0, y0, z0, x1, ...] in box coordinates. Empty = generated.
@@ -83,6 +92,17 @@ struct SimulationConfig {
 inline double BoxLength(const SimulationConfig& config) {
   if (config.box_length > 0.0) return config.box_length;
   return kinetics::BoxLength(config.particles, config.diameter, config.packing_fraction);
+}
+
+// The largest r of g(r): output.rdf_max_distance (at most L/2; a value above it by rounding is
+// L/2), or for 0 the default rule.
+inline double RdfMaxDistance(const SimulationConfig& config) {
+  if (config.output.rdf_max_distance > 0.0) {
+    return std::min(config.output.rdf_max_distance, 0.5 * BoxLength(config));
+  }
+  const bool all_pairs_forces =
+      config.charge != 0.0 && config.coulomb_method == CoulombMethod::kMinimumImage;
+  return DefaultRdfMaxDistance(config.particles, BoxLength(config), all_pairs_forces);
 }
 
 }  // namespace granq

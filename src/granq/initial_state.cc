@@ -8,10 +8,14 @@
 
 #include "granq/cell_grid.h"
 #include "granq/error.h"
+#include "granq/interrupt.h"
 #include "granq/random.h"
 
 namespace granq {
 namespace {
+
+// Placement polls for a stop request (interrupt.h) every this many trial positions, a few ms.
+constexpr int64_t kAttemptsPerStopCheck = 1 << 16;
 
 // Buckets of particle indices per cell, editable one particle at a time (placement only).
 class PlacementGrid {
@@ -73,6 +77,7 @@ bool RandomSequentialAddition(const SimulationConfig& config, const PeriodicBox&
   for (Eigen::Index i = 0; i < n; ++i) {
     while (true) {
       if (++attempts > max_attempts) return false;
+      if (attempts % kAttemptsPerStopCheck == 0) CheckStop();
       const double x = box.length * rng.Uniform();
       const double y = box.length * rng.Uniform();
       const double z = box.length * rng.Uniform();
@@ -114,6 +119,7 @@ bool MeltedLattice(const SimulationConfig& config, const PeriodicBox& box, Rando
   for (int sweep = 0; sweep < kSweeps; ++sweep) {
     int64_t accepted = 0;
     for (Eigen::Index i = 0; i < n; ++i) {
+      if (i % kAttemptsPerStopCheck == 0) CheckStop();
       const double x = box.Wrap(position(i, 0) + step * (2.0 * rng.Uniform() - 1.0));
       const double y = box.Wrap(position(i, 1) + step * (2.0 * rng.Uniform() - 1.0));
       const double z = box.Wrap(position(i, 2) + step * (2.0 * rng.Uniform() - 1.0));

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <optional>
 
 namespace granq {
 namespace {
@@ -62,11 +63,31 @@ double RunProgress(const SimulationConfig& config, const TelemetrySample& s) {
 }
 
 RunOutcome DriveRun(Simulation& sim, RunSink& sink, RunControl* control) {
+  // Long computations among the outputs (a g(r) sample) watch the control's requests.
+  const ScopedStopToken scope(control != nullptr ? control->stop_token() : CurrentStopToken());
+  // The step's outputs, or how the run ends when a request interrupted them.
+  auto emit = [&](bool last) -> std::optional<RunOutcome> {
+    try {
+      EmitScheduled(sim, sink, last);
+      return std::nullopt;
+    } catch (const Interrupted&) {
+      if (control == nullptr) throw;
+      if (control->cancel.load(std::memory_order_relaxed)) {
+        // As a cancel between steps; this step's sample is out if it was due.
+        if (!(TelemetryDue(sim) || last || sim.step() == 0)) sink.OnTelemetry(sim.Sample());
+        sink.OnCheckpoint(sim.step(), sim.SaveCheckpoint());
+        return RunOutcome::kCancelled;
+      }
+      // A checkpoint now would skip the outputs of this step not yet emitted.
+      if (control->suspend.load(std::memory_order_relaxed)) return RunOutcome::kSuspended;
+      throw;
+    }
+  };
   const bool fresh = sim.step() == 0 && sim.next_seq() == 0;
   if (!fresh && sim.StopReached()) return RunOutcome::kCompleted;  // checkpoint of the end
   if (fresh) {
     EmitWarnings(sim, sink);
-    EmitScheduled(sim, sink, sim.StopReached());
+    if (const auto ended = emit(sim.StopReached())) return *ended;
   }
   while (!sim.StopReached()) {
     if (control != nullptr) {
@@ -86,7 +107,7 @@ RunOutcome DriveRun(Simulation& sim, RunSink& sink, RunControl* control) {
     }
     sim.Step();
     EmitWarnings(sim, sink);
-    EmitScheduled(sim, sink, sim.StopReached());
+    if (const auto ended = emit(sim.StopReached())) return *ended;
   }
   return RunOutcome::kCompleted;
 }

@@ -11,6 +11,7 @@
 #include <cstdint>
 #include <string>
 
+#include "granq/interrupt.h"
 #include "granq/simulation.h"
 
 namespace granq {
@@ -27,7 +28,8 @@ class RunSink {
   virtual void OnWarning(const std::string&) {}
 };
 
-// Requests from other threads, looked at between steps.
+// Requests from other threads, looked at between steps, and by long computations within a
+// step's outputs (a g(r) sample) through stop_token().
 struct RunControl {
   // Cancel: stop now, emit a last telemetry sample and a checkpoint.
   std::atomic<bool> cancel{false};
@@ -35,6 +37,10 @@ struct RunControl {
   std::atomic<bool> suspend{false};
   // Write a checkpoint at the next step boundary (e.g. by wall-clock policy), then go on.
   std::atomic<bool> checkpoint_now{false};
+
+  // Set by cancel or suspend: for a ScopedStopToken around a long computation, such as the
+  // construction of a large Simulation.
+  StopToken stop_token() const { return StopToken(&cancel, &suspend); }
 };
 
 enum class RunOutcome { kCompleted, kCancelled, kSuspended };
@@ -45,6 +51,10 @@ double RunProgress(const SimulationConfig& config, const TelemetrySample& latest
 
 // Runs until a stop condition or a control request. A fresh simulation (step 0, nothing
 // emitted) first emits its initial state; a resumed one continues after its checkpoint.
+// A request that interrupts a step's outputs (a long g(r) sample; interrupt.h) ends the run at
+// once: a cancel as between steps; a suspend without a checkpoint, since the step's remaining
+// outputs were not emitted: the last checkpoint stays the point to resume from, and the outputs
+// after it are emitted again, bit for bit.
 RunOutcome DriveRun(Simulation& simulation, RunSink& sink, RunControl* control = nullptr);
 
 }  // namespace granq

@@ -13,8 +13,10 @@ namespace granq {
 
 RadialDistribution Simulation::MakeRdf(const SimulationConfig& config) {
   PeriodicBox box{BoxLength(config)};
-  return RadialDistribution(config.particles, box, config.output.rdf_bins,
-                            config.output.rdf_window);
+  // A run without g(r) samples allocates no buffers for them.
+  const int threads = config.output.rdf_every > 0 ? std::max(1, config.threads) : 0;
+  return RadialDistribution(config.particles, box, config.output.rdf_bins, config.output.rdf_window,
+                            RdfMaxDistance(config), threads);
 }
 
 Simulation::Simulation(SimulationConfig config)
@@ -44,11 +46,20 @@ void Simulation::Setup() {
   collision_ = MakeCollisionOperator(config_);
   contacts_detector_ = std::make_unique<ContactDetector>(box_, config_.diameter, config_.particles);
   contacts_.reserve(static_cast<size_t>(config_.particles));
+  if (config_.collision_detection == CollisionDetection::kContactTime) {
+    // The contact search takes the nearest image of each pair within d + its reach (<= d/3).
+    if (box_.length < 4.0 * config_.diameter) {
+      throw ConfigError("collisionDetection CONTACT_TIME needs a box side of at least 4 d");
+    }
+    contact_time_drift_ =
+        std::make_unique<ContactTimeDrift>(box_, config_.diameter, config_.particles);
+  }
 }
 
 double Simulation::NextTimeStep() const {
   if (config_.time_step > 0.0) return config_.time_step;
-  const double allowed = config_.max_overlap * config_.diameter;
+  const double allowed =
+      (contact_time_drift_ ? kContactTimeReach : config_.max_overlap) * config_.diameter;
   // Positive root of a_max dt^2 + 2 v_max dt = allowed, in the form without cancellation.
   double dt =
       allowed / (max_speed_ + std::sqrt(max_speed_ * max_speed_ + max_acceleration_ * allowed));
@@ -79,31 +90,42 @@ void Simulation::Step() {
   auto& s = state_;
   // Velocity Verlet, seed eq. (3.3), as kick-drift-kick: r += dt v + dt^2 a / 2 ...
   s.velocity += half_kick * s.force;
-  s.position += dt * s.velocity;
-  for (int k = 0; k < 3; ++k) {
-    auto column = s.position.col(k);
-    for (Eigen::Index i = 0; i < column.size(); ++i) {
-      double& x = column[i];
-      // Displacements per step are far below L: one correction suffices, else wrap fully.
-      if (x >= box_.length) x -= box_.length;
-      if (x < 0.0) x += box_.length;
-      if (x < 0.0 || x >= box_.length) x = box_.Wrap(x);
+  double overlap = 0.0;
+  int64_t collided = 0;
+  if (contact_time_drift_) {
+    // The drift with every contact collided at its time (CONTACT_TIME).
+    collided = contact_time_drift_->Drift(s, dt, *collision_,
+                                          config_.charge * config_.charge / config_.mass);
+    overlap = contact_time_drift_->last_overlap();
+  } else {
+    s.position += dt * s.velocity;
+    for (int k = 0; k < 3; ++k) {
+      auto column = s.position.col(k);
+      for (Eigen::Index i = 0; i < column.size(); ++i) {
+        double& x = column[i];
+        // Displacements per step are far below L: one correction suffices, else wrap fully.
+        if (x >= box_.length) x -= box_.length;
+        if (x < 0.0) x += box_.length;
+        if (x < 0.0 || x >= box_.length) x = box_.Wrap(x);
+      }
     }
   }
   // ... new forces, one evaluation per step ... v += dt (a_old + a_new) / 2.
   potential_energy_ = coulomb_->ComputeForces(s.position, s.force);
   s.velocity += half_kick * s.force;
+  if (contact_time_drift_) contact_time_drift_->FinishKicks(s);
 
-  // Hard-sphere collisions of approaching overlapping pairs on the new positions.
-  const double overlap = contacts_detector_->Find(s.position, &contacts_);
-  // A pair separated by one collision can be turned back onto its partner by a later one with
-  // a third sphere; sweep again until no overlapping pair approaches (a bounded number of
-  // times: a pair left approaching is taken up again in the next step).
-  int64_t collided = 0;
-  for (int sweep = 0; sweep < kMaxCollisionSweeps; ++sweep) {
-    const int64_t in_sweep = collision_->Resolve(contacts_, s);
-    collided += in_sweep;
-    if (in_sweep == 0) break;
+  if (!contact_time_drift_) {
+    // OVERLAP: hard-sphere collisions of approaching overlapping pairs on the new positions.
+    overlap = contacts_detector_->Find(s.position, &contacts_);
+    // A pair separated by one collision can be turned back onto its partner by a later one
+    // with a third sphere; sweep again until no overlapping pair approaches (a bounded number
+    // of times: a pair left approaching is taken up again in the next step).
+    for (int sweep = 0; sweep < kMaxCollisionSweeps; ++sweep) {
+      const int64_t in_sweep = collision_->Resolve(contacts_, s);
+      collided += in_sweep;
+      if (in_sweep == 0) break;
+    }
   }
 
   ++step_;
@@ -141,6 +163,14 @@ void Simulation::CheckWarnings(double overlap) {
     std::snprintf(text, sizeof text, "overlap %.3g d at step %lld exceeds maxOverlap %.3g d%s",
                   overlap, static_cast<long long>(step_), config_.max_overlap,
                   config_.time_step > 0.0 ? " (fixed timeStep is too large)" : "");
+    pending_warnings_.emplace_back(text);
+  }
+  if (!warned_late_contacts_ && late_contacts() > 0) {
+    warned_late_contacts_ = true;
+    std::snprintf(text, sizeof text,
+                  "%lld contacts at step %lld were collided late, as overlaps at the end of the "
+                  "drift (a collision sped a sphere beyond the contact search)",
+                  static_cast<long long>(late_contacts()), static_cast<long long>(step_));
     pending_warnings_.emplace_back(text);
   }
   if (!warned_coupling_ && config_.charge != 0.0 &&

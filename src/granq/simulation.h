@@ -14,6 +14,7 @@
 
 #include "granq/collision/collision_operator.h"
 #include "granq/collision/contact_detector.h"
+#include "granq/collision/contact_time_drift.h"
 #include "granq/config.h"
 #include "granq/coulomb/coulomb_solver.h"
 #include "granq/formats/records.h"
@@ -27,6 +28,10 @@ class Simulation {
  public:
   // Upper bound on collision sweeps over the contacts of one step.
   static constexpr int kMaxCollisionSweeps = 32;
+  // CONTACT_TIME: the largest relative displacement of a pair in one step, in units of d. It
+  // bounds the candidate search of the drift, and with it the change of the pair forces near
+  // contact within a step (docs/physics.md, Collision detection).
+  static constexpr double kContactTimeReach = 0.25;
 
   // A new run: initial state from the config (placement and velocities from its seed),
   // forces at the initial positions. Throws ConfigError if the config cannot be run.
@@ -44,8 +49,10 @@ class Simulation {
   // One hybrid step with the time step of NextTimeStep().
   void Step();
   // The time step the next Step() takes: the fixed config.time_step, or the adaptive bound
-  // that keeps new overlaps below max_overlap * d (docs/physics.md, Algorithm):
-  //   2 v_max dt + a_max dt^2 <= max_overlap d   (relative displacement of any pair in a step)
+  // (docs/physics.md, Algorithm):
+  //   2 v_max dt + a_max dt^2 <= s d   (relative displacement of any pair in a step), with
+  //     s = max_overlap for OVERLAP (new overlaps stay below max_overlap d) and
+  //     s = kContactTimeReach for CONTACT_TIME (contacts are exact; s bounds the force change)
   //   omega_p dt <= 0.05,  omega_p = sqrt(4 pi n q^2 / m)   (resolves the plasma oscillation)
   // and never past stop.time.
   double NextTimeStep() const;
@@ -76,6 +83,10 @@ class Simulation {
   int64_t next_seq() const { return next_seq_; }
   int64_t rdf_samples() const { return rdf_.samples_in_average(); }
   double largest_overlap() const { return largest_overlap_; }  // whole run, units of d
+  // CONTACT_TIME: collisions found at the end of a drift instead of at their contact time.
+  int64_t late_contacts() const {
+    return contact_time_drift_ ? contact_time_drift_->late_contacts() : 0;
+  }
 
  private:
   static RadialDistribution MakeRdf(const SimulationConfig& config);
@@ -92,7 +103,8 @@ class Simulation {
   ParticleState state_;
   std::unique_ptr<CoulombSolver> coulomb_;
   std::unique_ptr<CollisionOperator> collision_;
-  std::unique_ptr<ContactDetector> contacts_detector_;
+  std::unique_ptr<ContactDetector> contacts_detector_;    // OVERLAP
+  std::unique_ptr<ContactTimeDrift> contact_time_drift_;  // CONTACT_TIME
   std::vector<Contact> contacts_;
   RadialDistribution rdf_;
 
@@ -106,6 +118,7 @@ class Simulation {
   double largest_overlap_ = 0.0;
   bool warned_coupling_ = false;
   bool warned_overlap_ = false;
+  bool warned_late_contacts_ = false;
   // Telemetry window.
   int64_t window_collisions_ = 0;
   double window_start_time_ = 0.0;

@@ -2,7 +2,8 @@
 # lammps_side_by_side.sh (with side_by_side.py) compares granq-sim with LAMMPS on the same
 # configurations at the same measured force error, and --scaling times granq-sim for N up to
 # 10^6; it drives the built granq-sim, so there is nothing to build here (see README.md,
-# "Performance").
+# "Performance"). contact_time.sh compares the two collisionDetection modes on a dilute charged
+# gas (steps, wall time, collision rate, energy).
 find_package(benchmark REQUIRED)
 add_executable(engine_benchmark engine_benchmark.cc)
 target_link_libraries(engine_benchmark PRIVATE granq_engine granq_warnings benchmark::benchmark_main)

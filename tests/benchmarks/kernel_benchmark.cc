@@ -8,6 +8,8 @@
 //   BM_Interpolate    back-interpolation of the field to the particles
 //   BM_Forces         the whole ComputeForces, for reference
 //   BM_Contacts       overlap detection (ContactDetector::Find) at packing fraction 0.1 and 0.3
+//   BM_RadialDistribution  one g(r) sample with the default r_max (L/2 up to N = 20000, else
+//                     4 mean spacings; granq/model/defaults.h), to be read against BM_Forces
 // Each phase runs on the state left by the previous ones (set up once before timing).
 #include <benchmark/benchmark.h>
 
@@ -21,6 +23,7 @@
 #include "granq/coulomb/ewald_real_space.h"
 #include "granq/coulomb/pppm_coulomb.h"
 #include "granq/initial_state.h"
+#include "granq/observe/radial_distribution.h"
 
 namespace granq {
 
@@ -136,6 +139,12 @@ BENCHMARK(BM_ForwardFft)->Apply(PhaseArgs);
 BENCHMARK(BM_FieldFfts)->Apply(PhaseArgs);
 BENCHMARK(BM_Interpolate)->Apply(PhaseArgs);
 BENCHMARK(BM_Forces)->Apply(PhaseArgs);
+// PPPM forces at the N of BM_RadialDistribution below.
+BENCHMARK(BM_Forces)
+    ->ArgsProduct({{10000, 100000}, {1, 2}, {4}})
+    ->ArgNames({"N", "threads", "acc"})
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime();
 
 // The erfc pair sum alone at a given cutoff (third argument: r_c in tenths of the mean spacing
 // n^(-1/3)), alpha = 3.2 / r_c (real-space error ~1e-5): cost against the cutoff, for tuning.
@@ -221,6 +230,28 @@ void BM_Contacts(benchmark::State& state) {
 BENCHMARK(BM_Contacts)
     ->ArgsProduct({{8000, 64000, 1000000}, {5, 10, 30}})
     ->ArgNames({"N", "pf100"})
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime();
+
+// One g(r) sample of the gas of the PPPM benchmarks (the default r_max holds about 134
+// neighbours per particle at any density). Counters: r_max, whether cells are searched, and
+// the pairs binned per sample.
+void BM_RadialDistribution(benchmark::State& state) {
+  const int n = static_cast<int>(state.range(0));
+  const int threads = static_cast<int>(state.range(1));
+  const Gas& gas = GasOf(n, kDensityPackingFraction);
+  const double r_max = DefaultRdfMaxDistance(n, gas.box.length, /*all_pairs_forces=*/false);
+  RadialDistribution rdf(n, gas.box, 100, 0, r_max, threads);
+  for (auto _ : state) rdf.Accumulate(gas.position, threads);
+  int64_t pairs = 0;
+  for (const int64_t count : rdf.accumulator().total) pairs += count;
+  state.counters["r_max"] = r_max;
+  state.counters["cells"] = rdf.uses_cells();
+  state.counters["pairs"] = static_cast<double>(pairs) / rdf.accumulator().samples_taken;
+}
+BENCHMARK(BM_RadialDistribution)
+    ->ArgsProduct({{10000, 100000, 1000000}, {1, 2}})
+    ->ArgNames({"N", "threads"})
     ->Unit(benchmark::kMillisecond)
     ->UseRealTime();
 

@@ -1,11 +1,13 @@
 add_executable(engine_test
   collision_test.cc
   column_fft_test.cc
+  contact_time_test.cc
   contact_detector_test.cc
   ewald_test.cc
   coulomb_test.cc
   coulomb_invariants_test.cc
   initial_state_test.cc
+  interrupt_test.cc
   kinetics_test.cc
   no_service_deps_test.cc
   pppm_test.cc

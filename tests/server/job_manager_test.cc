@@ -1,7 +1,8 @@
 // JobManager in-process (server/service/job_manager.h, docs/service.md), each test with its own
 // temporary data dir and small, fast runs under minimum image: a run's telemetry is contiguous
 // from seq 0 and the engine's, bit for bit, as are its g(r) and last snapshot; validation errors
-// name the fields; the node's quotas; cancels of queued and running runs; owners, and their
+// name the fields; the node's quotas; cancels of queued and running runs (and of a run still
+// being built, stopped within a second, as by a shutdown); owners, and their
 // enforcement by SimulationService over an in-process gRPC channel; idempotent submits; a
 // Shutdown and a new manager on the same data dir resume a running run without a gap or a
 // duplicate; ReadTelemetry of ended, queued and unknown runs; the data dir lock.
@@ -674,6 +675,37 @@ TEST_F(JobManagerTest, CancelOfAQueuedAndOfARunningRun) {
   // The worker goes on with the queue.
   const RunProto next = Submit(Spec());
   WaitForState(next.id(), granq::v1::SUCCEEDED);
+}
+
+// Building a run at packing fraction 0.35 (a lattice melted by Monte Carlo) takes seconds at
+// N = 50000: a cancel, or a shutdown, stops it within a second (granq/interrupt.h; 2 s here
+// for a loaded machine), before any output.
+constexpr char kSlowToBuildSpec[] = R"({"particles": 50000, "packingFraction": 0.35, "seed": 2,
+  "stop": {"steps": 5}})";
+
+TEST_F(JobManagerTest, CancelOrShutdownWhileARunIsBuiltStopsItAtOnce) {
+  auto seconds_since = [](Clock::time_point t) {
+    return std::chrono::duration<double>(Clock::now() - t).count();
+  };
+  Make(1);
+  const RunProto cancelled = Submit(Spec(kSlowToBuildSpec));
+  WaitRunning(cancelled.id(), 0);
+  std::this_thread::sleep_for(milliseconds(300));
+  auto start = Clock::now();
+  ASSERT_TRUE(manager_->Cancel(cancelled.id(), "alice").ok());
+  const RunProto c = WaitForState(cancelled.id(), granq::v1::CANCELLED);
+  EXPECT_LT(seconds_since(start), 2.0);
+  EXPECT_EQ(c.telemetry_samples(), 0);
+
+  const RunProto suspended = Submit(Spec(kSlowToBuildSpec));
+  WaitRunning(suspended.id(), 0);
+  std::this_thread::sleep_for(milliseconds(300));
+  start = Clock::now();
+  manager_->Shutdown();
+  EXPECT_LT(seconds_since(start), 2.0);
+  const RunProto s = Get(suspended.id());
+  EXPECT_EQ(s.state(), granq::v1::QUEUED);
+  EXPECT_EQ(s.telemetry_samples(), 0);
 }
 
 TEST_F(JobManagerTest, RunsBelongToTheirSubmitterAndListShowsEachOwnersRuns) {

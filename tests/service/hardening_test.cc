@@ -1162,7 +1162,7 @@ TEST_F(Hardening, TheOperatorLogHasALinePerLifecycleEvent) {
            "run " + resumed.id() +
                " (owner local) was running when granqd stopped: queued to resume",
            "run " + resumed.id() + " (owner local) resumed from its checkpoint at step",
-           "run " + resumed.id() + " checkpointed at step", "for the shutdown",
+           "run " + resumed.id() + " stopped at step", "for the shutdown",
            "SIGTERM: shutting down"}) {
     EXPECT_TRUE(Contains(log, event)) << "missing: " << event << "\n" << log;
   }

@@ -159,6 +159,39 @@ TEST_F(GranqSim, InterruptedRunResumesBitIdentically) {
             granq::ReadFile(whole / "snapshots" / "step_000000040000.xyz"));
 }
 
+// libgomp's spin count (src/granq/cli/openmp_waits.h): granq-sim runs with GOMP_SPINCOUNT=300
+// unless the user set a wait policy or a spin count. libgomp prints what it uses with
+// OMP_DISPLAY_ENV=verbose, once per start of the program (so twice when it executed itself).
+TEST_F(GranqSim, RunsWithAShortOpenMpSpinUnlessTheUserSetsOne) {
+  auto spin_counts = [](const std::string& text) {
+    std::vector<std::string> counts;
+    const std::string key = "GOMP_SPINCOUNT = '";
+    for (size_t at = text.find(key); at != std::string::npos; at = text.find(key, at + 1)) {
+      const size_t begin = at + key.size();
+      counts.push_back(text.substr(begin, text.find('\'', begin) - begin));
+    }
+    return counts;
+  };
+  ::unsetenv("OMP_WAIT_POLICY");
+  ::unsetenv("GOMP_SPINCOUNT");
+  ::setenv("OMP_DISPLAY_ENV", "verbose", 1);
+  ASSERT_EQ(Run({"--version"}), 0) << Stderr();
+  const auto defaulted = spin_counts(Stderr() + Stdout());
+  ASSERT_FALSE(defaulted.empty()) << Stderr();
+  EXPECT_EQ(defaulted.back(), "300");
+
+  ::setenv("GOMP_SPINCOUNT", "5000", 1);
+  ASSERT_EQ(Run({"--version"}), 0) << Stderr();
+  EXPECT_EQ(spin_counts(Stderr() + Stdout()), std::vector<std::string>{"5000"});
+  ::unsetenv("GOMP_SPINCOUNT");
+  ::setenv("OMP_WAIT_POLICY", "active", 1);
+  ASSERT_EQ(Run({"--version"}), 0) << Stderr();
+  const auto active = spin_counts(Stderr() + Stdout());
+  EXPECT_EQ(active.size(), 1u);  // not executed again
+  ::unsetenv("OMP_WAIT_POLICY");
+  ::unsetenv("OMP_DISPLAY_ENV");
+}
+
 TEST_F(GranqSim, BadSpecExitsTwoAndNamesEveryBadField) {
   const fs::path spec = WriteSpec("bad.json", R"({"particles": 0, "packingFraction": 0.1,
       "restitution": 1.5, "maxOverlap": -1, "stop": {"time": 10}})");
@@ -548,6 +581,72 @@ TEST_F(GranqSim, WorkerCancelledBySigusr1EndsWithALastSampleAndACheckpoint) {
   ASSERT_FALSE(samples.empty());
   EXPECT_EQ(samples.back().step(), end.end().step());
   for (size_t i = 0; i < samples.size(); ++i) EXPECT_EQ(samples[i].seq(), static_cast<int64_t>(i));
+}
+
+// Seconds from `since` until the child exits; its exit code in *code.
+double SecondsToExit(pid_t pid, std::chrono::steady_clock::time_point since, int* code) {
+  int status = 0;
+  ::waitpid(pid, &status, 0);
+  *code = WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - since).count();
+}
+
+// A stop takes effect within a second inside long computations too (granq/interrupt.h); the
+// bound here is 2 s for a loaded machine.
+constexpr double kStopSeconds = 2.0;
+
+// Every g(r) sample is all pairs of 60000 spheres (r_max just below L/2 = 34.0), seconds each:
+// SIGTERM during the first ends the worker at once, suspended, with no checkpoint after the
+// last one (none here): its samples are emitted again by the next attempt.
+TEST_F(GranqSim, WorkerSuspendedDuringALongGrSampleExitsAtOnceWithoutACheckpoint) {
+  const fs::path worker = dir_ / "worker", attempt = worker / "attempt-0";
+  WriteWorkerSpec(worker, R"({
+    "particles": 60000, "packingFraction": 0.1, "seed": 2, "stop": {"steps": 5},
+    "output": {"telemetryEvery": 1, "rdfEvery": 1, "rdfBins": 20, "rdfMaxDistance": 33.9,
+               "checkpointEvery": 0}
+  })");
+  const pid_t pid = Start({"--worker", worker.string(), "--threads", "1"});
+  // The telemetry of step 1 comes just before its g(r) sample.
+  ASSERT_TRUE(FollowUntil(attempt, pid, [](const std::vector<JournalRecord>& records) {
+    const auto samples = TelemetryOf(records);
+    return !samples.empty() && samples.back().step() == 1;
+  }));
+  std::this_thread::sleep_for(std::chrono::milliseconds(200));
+  const auto signalled = std::chrono::steady_clock::now();
+  ::kill(pid, SIGTERM);
+  int code = 0;
+  EXPECT_LT(SecondsToExit(pid, signalled, &code), kStopSeconds);
+  ASSERT_EQ(code, 143) << Stderr();
+  const auto records = ReadJournal(attempt);
+  ASSERT_TRUE(records.back().has_end());
+  EXPECT_EQ(records.back().end().outcome(), JournalEnd::SUSPENDED);
+  EXPECT_EQ(records.back().end().step(), 1);
+  for (const auto& r : records) {
+    EXPECT_FALSE(r.has_checkpoint());
+    EXPECT_FALSE(r.has_rdf());
+  }
+}
+
+// Building a run at packing fraction 0.35 (a lattice melted by Monte Carlo) takes seconds at
+// N = 50000: SIGTERM then ends the worker at once, its journal one end record SUSPENDED.
+TEST_F(GranqSim, WorkerSuspendedWhileBuildingALargeRunExitsAtOnce) {
+  const fs::path worker = dir_ / "worker";
+  WriteWorkerSpec(worker, R"({
+    "particles": 50000, "packingFraction": 0.35, "seed": 2, "stop": {"steps": 5}
+  })");
+  const pid_t pid = Start({"--worker", worker.string(), "--threads", "1"});
+  std::this_thread::sleep_for(std::chrono::milliseconds(500));
+  const auto signalled = std::chrono::steady_clock::now();
+  ::kill(pid, SIGTERM);
+  int code = 0;
+  EXPECT_LT(SecondsToExit(pid, signalled, &code), kStopSeconds);
+  ASSERT_EQ(code, 143) << Stderr();
+  const auto records = ReadJournal(worker / "attempt-0");
+  ASSERT_EQ(records.size(), 1u) << "the run was built before the signal; make it larger";
+  ASSERT_TRUE(records[0].has_end());
+  EXPECT_EQ(records[0].end().outcome(), JournalEnd::SUSPENDED);
+  EXPECT_EQ(records[0].end().step(), 0);
+  EXPECT_NE(Stdout().find("suspended before the first step"), std::string::npos) << Stdout();
 }
 
 // initial.fromRun: granqd resolves the snapshot into DIR/initial.xyz, the worker starts from it.

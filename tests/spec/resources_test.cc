@@ -421,6 +421,35 @@ TEST(SpecResourcesEstimateTest, GrWindowCounts) {
 
 // ---- FillResources --------------------------------------------------------------------------
 
+// The time of g(r) follows its pairs: those within r_max on linked cells (the default r_max,
+// 4 mean spacings, holds the same number per particle at every N), else all N (N - 1) / 2.
+TEST(SpecResourcesEstimateTest, GrTimeFollowsThePairsWithinItsRange) {
+  auto rdf_seconds = [](RunSpec spec) {
+    spec.mutable_output()->set_rdf_every(1);
+    const double with = EstimateSeconds(spec, 1);
+    spec.mutable_output()->set_rdf_every(0);
+    return with - EstimateSeconds(spec, 1);
+  };
+  const double pppm_5 = rdf_seconds(GasSpec(100000, granq::v1::PPPM));
+  const double pppm_6 = rdf_seconds(GasSpec(1000000, granq::v1::PPPM));
+  EXPECT_NEAR(pppm_6 / pppm_5, 10.0, 1e-6);
+  // Minimum image with charge keeps L/2 (its forces sum all pairs anyway).
+  const double all_4 = rdf_seconds(GasSpec(10000, granq::v1::MINIMUM_IMAGE));
+  const double all_5 = rdf_seconds(GasSpec(100000, granq::v1::MINIMUM_IMAGE));
+  EXPECT_NEAR(all_5 / all_4, 1e5 * (1e5 - 1) / (1e4 * (1e4 - 1)), 1e-6);
+  // r_max = L/2 asked for: all pairs, about 60 times the default's cost at N = 10^5.
+  RunSpec half = GasSpec(100000, granq::v1::PPPM);
+  half.mutable_output()->set_rdf_max_distance(0.5 * granq::kinetics::BoxLength(100000, 1.0, 0.1));
+  ASSERT_TRUE(ValidateRunSpec(half).empty()) << Describe(ValidateRunSpec(half));
+  EXPECT_GT(rdf_seconds(half), 30.0 * pppm_5);
+  // Continuing a run without a box: the dearest of the boxes it may have.
+  RunSpec no_box = GasSpec(100000, granq::v1::PPPM);
+  no_box.clear_packing_fraction();
+  no_box.mutable_output()->clear_rdf_max_distance();
+  no_box.mutable_initial()->mutable_from_run()->set_run_id("r0123456789ab");
+  EXPECT_GE(rdf_seconds(no_box), pppm_5 * (1.0 - 1e-9));
+}
+
 TEST(SpecResourcesFillTest, FillsUnsetFieldsAndCapsTheCores) {
   RunSpec spec = GasSpec(1000000, granq::v1::PPPM);  // estimate: 4 cores
   RunSpec uncapped = spec;

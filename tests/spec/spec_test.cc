@@ -201,6 +201,17 @@ TEST(SpecJsonTest, DefaultsAreAppliedByConversion) {
   EXPECT_EQ(config.threads, 1);
 }
 
+TEST(SpecJsonTest, ContactTimeSpecsKeepMaxOverlapUnsetAndConvert) {
+  RunSpec spec = MinimalSpec();
+  spec.set_collision_detection(granq::v1::CONTACT_TIME);
+  const RunSpec full = ApplyDefaults(spec);
+  EXPECT_FALSE(full.has_max_overlap());  // it would bound overlaps CONTACT_TIME never makes
+  EXPECT_TRUE(ValidateRunSpec(full).empty()) << Describe(ValidateRunSpec(full));
+  EXPECT_EQ(ToSimulationConfig(full).collision_detection, granq::CollisionDetection::kContactTime);
+  EXPECT_EQ(ToSimulationConfig(MinimalSpec()).collision_detection,
+            granq::CollisionDetection::kOverlap);
+}
+
 TEST(SpecJsonTest, ApplyDefaultsFillsEveryDefaultedField) {
   const RunSpec spec = MinimalSpec();
   const RunSpec full = ApplyDefaults(spec);
@@ -215,6 +226,7 @@ TEST(SpecJsonTest, ApplyDefaultsFillsEveryDefaultedField) {
   EXPECT_TRUE(full.coulomb().has_accuracy() && full.coulomb().accuracy() == 1e-4);
   EXPECT_TRUE(full.has_time_step() && full.time_step() == 0.0);
   EXPECT_TRUE(full.has_max_overlap() && full.max_overlap() == 0.01);
+  EXPECT_EQ(full.collision_detection(), granq::v1::OVERLAP);
   EXPECT_EQ(full.output().telemetry_every(), 100);
   EXPECT_EQ(full.output().rdf_bins(), 100);
   EXPECT_EQ(full.output().rdf_every(), 1000);
@@ -238,9 +250,70 @@ TEST(SpecJsonTest, ApplyDefaultsFillsEveryDefaultedField) {
   RunSpec custom = MinimalSpec();
   custom.set_mass(3.0);
   custom.mutable_output()->set_rdf_every(0);
+  custom.mutable_output()->set_rdf_max_distance(2.5);
   const RunSpec custom_full = ApplyDefaults(custom);
   EXPECT_EQ(custom_full.mass(), 3.0);
   EXPECT_EQ(custom_full.output().rdf_every(), 0);
+  EXPECT_EQ(custom_full.output().rdf_max_distance(), 2.5);
+}
+
+// output.rdfMaxDistance is resolved by the engine's rule for the spec's box, spelled out so
+// that `granq show` shows it; a run continuing another without a box leaves it to the engine.
+TEST(SpecJsonTest, ApplyDefaultsResolvesTheRdfRange) {
+  // 100 spheres: L/2, exactly what the engine takes (the checkpoints' fingerprint of L/2).
+  const RunSpec small = ApplyDefaults(MinimalSpec());
+  ASSERT_TRUE(small.output().has_rdf_max_distance());
+  EXPECT_EQ(small.output().rdf_max_distance(),
+            0.5 * granq::BoxLength(ToSimulationConfig(MinimalSpec())));
+  EXPECT_EQ(granq::RdfMaxDistance(ToSimulationConfig(small)),
+            granq::RdfMaxDistance(ToSimulationConfig(MinimalSpec())));
+
+  // 10^5 charged spheres under PPPM: 4 mean spacings, L / N^(1/3) each.
+  RunSpec large = MinimalSpec();
+  large.set_particles(100000);
+  large.set_box_length(80.0);
+  large.clear_packing_fraction();
+  large.set_charge(0.5);
+  large.mutable_coulomb()->set_method(granq::v1::PPPM);
+  const RunSpec large_full = ApplyDefaults(large);
+  EXPECT_DOUBLE_EQ(large_full.output().rdf_max_distance(), 4.0 * 80.0 / std::cbrt(100000.0));
+  EXPECT_TRUE(ValidateRunSpec(large_full).empty()) << Describe(ValidateRunSpec(large_full));
+  // Under minimum image the forces sum all pairs anyway: L/2.
+  large.mutable_coulomb()->set_method(granq::v1::MINIMUM_IMAGE);
+  EXPECT_EQ(ApplyDefaults(large).output().rdf_max_distance(), 40.0);
+
+  RunSpec from_run = MinimalSpec();
+  from_run.clear_packing_fraction();
+  from_run.mutable_initial()->mutable_from_run()->set_run_id("run-1");
+  EXPECT_FALSE(ApplyDefaults(from_run).output().has_rdf_max_distance());
+}
+
+TEST(ValidateTest, RdfMaxDistanceUpToHalfTheBoxIsValid) {
+  RunSpec spec = LatticeSpec(3, 2.0);
+  spec.mutable_output()->set_rdf_max_distance(3.0);  // L/2 itself
+  EXPECT_TRUE(ValidateRunSpec(spec).empty()) << Describe(ValidateRunSpec(spec));
+  spec.mutable_output()->set_rdf_max_distance(1e-3);
+  EXPECT_TRUE(ValidateRunSpec(spec).empty()) << Describe(ValidateRunSpec(spec));
+  // L/2 as computed elsewhere (another cbrt) may exceed it in the last bits: the engine takes
+  // L/2 itself.
+  spec.mutable_output()->set_rdf_max_distance(3.0 * (1.0 + 1e-13));
+  EXPECT_TRUE(ValidateRunSpec(spec).empty()) << Describe(ValidateRunSpec(spec));
+  EXPECT_EQ(granq::RdfMaxDistance(ToSimulationConfig(spec)), 3.0);
+  spec.mutable_output()->set_rdf_max_distance(3.0 * (1.0 + 1e-11));
+  EXPECT_EQ(CountField(ValidateRunSpec(spec), "output.rdfMaxDistance"), 1);
+  // The bound shown is itself allowed.
+  RunSpec packed = MinimalSpec();
+  packed.mutable_output()->set_rdf_max_distance(2.60469);
+  packed.set_particles(27);
+  EXPECT_TRUE(ValidateRunSpec(packed).empty()) << Describe(ValidateRunSpec(packed));
+  // With the box unknown (other fields invalid), only the sign.
+  RunSpec bad_box = MinimalSpec();
+  bad_box.set_packing_fraction(-1.0);
+  bad_box.mutable_output()->set_rdf_max_distance(1e9);
+  EXPECT_EQ(CountField(ValidateRunSpec(bad_box), "output.rdfMaxDistance"), 0);
+  bad_box.mutable_output()->set_rdf_max_distance(-1e9);
+  EXPECT_TRUE(
+      HasError(ValidateRunSpec(bad_box), "output.rdfMaxDistance", "-1000000000", "> 0, finite"));
 }
 
 TEST(SpecJsonTest, ToJsonUsesLowerCamelNamesAndRoundTrips) {
@@ -365,8 +438,8 @@ TEST(DeploySpecsTest, FullExampleSetsEveryFieldAndValidates) {
   EXPECT_TRUE(spec.stop().has_time() && spec.stop().has_steps() && spec.stop().has_temperature());
   const auto& output = spec.output();
   EXPECT_TRUE(output.has_telemetry_every() && output.has_rdf_bins() && output.has_rdf_every() &&
-              output.has_rdf_window() && output.has_snapshot_every() &&
-              output.has_checkpoint_every());
+              output.has_rdf_window() && output.has_rdf_max_distance() &&
+              output.has_snapshot_every() && output.has_checkpoint_every());
   const auto& resources = spec.resources();
   EXPECT_TRUE(resources.has_cores() && resources.has_memory_mb() && resources.has_time_limit());
   EXPECT_EQ(spec.particles(), 8);
@@ -510,6 +583,15 @@ const RuleCase kRuleCases[] = {
     {"TimeStepUpperBoundExclusive", [](RunSpec* s) { s->set_time_step(1e6); }, "timeStep",
      "1000000", "[0, 1e6)"},
     {"MaxOverlapZero", [](RunSpec* s) { s->set_max_overlap(0.0); }, "maxOverlap", "0", "(0, 0.5]"},
+    {"CollisionDetectionUnknownNumber",
+     [](RunSpec* s) { s->set_collision_detection(static_cast<granq::v1::CollisionDetection>(5)); },
+     "collisionDetection", "5", "OVERLAP or CONTACT_TIME"},
+    {"MaxOverlapWithContactTime",
+     [](RunSpec* s) {
+       s->set_collision_detection(granq::v1::CONTACT_TIME);
+       s->set_max_overlap(0.02);
+     },
+     "maxOverlap", "0.02", "unset with collisionDetection CONTACT_TIME"},
     {"TelemetryEveryWithLogSpacing",
      [](RunSpec* s) {
        s->mutable_output()->set_telemetry_spacing(granq::v1::OutputSpec::LOG);
@@ -563,6 +645,30 @@ const RuleCase kRuleCases[] = {
      "output.rdfWindow", "-1", "0 .. 100000"},
     {"RdfWindowTooLarge", [](RunSpec* s) { s->mutable_output()->set_rdf_window(100001); },
      "output.rdfWindow", "100001", "0 .. 100000"},
+    // The base spec's box is 6 wide: r_max in (0, 3].
+    {"RdfMaxDistanceZero", [](RunSpec* s) { s->mutable_output()->set_rdf_max_distance(0.0); },
+     "output.rdfMaxDistance", "0", "(0, 3] (half the box side)"},
+    {"RdfMaxDistanceAboveHalfTheBox",
+     [](RunSpec* s) { s->mutable_output()->set_rdf_max_distance(3.25); }, "output.rdfMaxDistance",
+     "3.25", "(0, 3] (half the box side)"},
+    {"RdfMaxDistanceNan", [](RunSpec* s) { s->mutable_output()->set_rdf_max_distance(kNan); },
+     "output.rdfMaxDistance", "nan", "(0, 3] (half the box side)"},
+    // L = (27 pi / 0.6)^(1/3) = 5.2093970...: L/2 = 2.6046985 shown as 2.60469, rounded down.
+    {"RdfMaxDistanceAboveHalfTheBoxOfAPackingFraction",
+     [](RunSpec* s) {
+       UsePackingFraction(s, 0.1);
+       s->mutable_output()->set_rdf_max_distance(2.605);
+     },
+     "output.rdfMaxDistance", "2.605", "(0, 2.60469] (half the box side)"},
+    // Without a box (that of initial.fromRun, known later) only the sign is checked.
+    {"RdfMaxDistanceNegativeWithoutABox",
+     [](RunSpec* s) {
+       s->clear_box_length();
+       s->clear_initial();
+       s->mutable_initial()->mutable_from_run()->set_run_id("run-1");
+       s->mutable_output()->set_rdf_max_distance(-1.0);
+     },
+     "output.rdfMaxDistance", "-1", "> 0, finite"},
     {"SnapshotEveryNegative", [](RunSpec* s) { s->mutable_output()->set_snapshot_every(-1); },
      "output.snapshotEvery", "-1", "0 .. 1e12"},
     {"CheckpointEveryNegative", [](RunSpec* s) { s->mutable_output()->set_checkpoint_every(-1); },

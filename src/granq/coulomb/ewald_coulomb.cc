@@ -8,6 +8,7 @@
 #include <numbers>
 
 #include "granq/error.h"
+#include "granq/interrupt.h"
 
 namespace granq {
 
@@ -87,6 +88,7 @@ EwaldParameters TuneEwald(double sum_q2, Eigen::Index n, double length, double a
   const double rc_min = 0.25 * std::cbrt(1.0 / density);
   constexpr int kSplits = 19, kCutoffs = 120;
   for (int si = 1; si <= kSplits; ++si) {
+    CheckStop();
     const double real_share = si / (kSplits + 1.0);
     const double real_target = absolute_error * std::sqrt(real_share);
     const double recip_target = absolute_error * std::sqrt(1.0 - real_share);

@@ -8,6 +8,7 @@
 #include <numbers>
 
 #include "granq/error.h"
+#include "granq/interrupt.h"
 
 namespace granq {
 namespace {
@@ -185,6 +186,7 @@ double ErrorFunctional(double length, int mesh, int order, double alpha) {
   const int half = mesh / 2;
   double q = 0.0;
   for (int a = 0; a <= half; ++a) {
+    CheckStop();
     for (int b = a; b <= half; ++b) {
       for (int c = b; c <= half; ++c) {
         const int multiplicity = SignMultiplicity(a, mesh) * SignMultiplicity(b, mesh) *
@@ -296,6 +298,7 @@ PppmParameters TunePppm(double sum_q2, Eigen::Index n, double length, double abs
   // each. Cutoffs of 1.5 to 6 mean spacings keep the real-space work per particle fixed by the
   // density, so the whole step stays O(N log N) (mesh M^3 ~ N).
   for (const double real_share : {0.25, 0.35, 0.5, 0.65, 0.75}) {
+    CheckStop();
     const double real_target = absolute_error * std::sqrt(real_share);
     const double mesh_target = absolute_error * std::sqrt(1.0 - real_share);
     double previous_cutoff = -1.0;

@@ -4,6 +4,8 @@
 // exactly this value everywhere.
 #pragma once
 
+#include <algorithm>
+#include <cmath>
 #include <cstdint>
 #include <limits>
 
@@ -27,5 +29,17 @@ inline constexpr int32_t kDefaultRdfWindow = 0;      // average over all samples
 inline constexpr int64_t kDefaultSnapshotEvery = 0;  // final snapshot only
 inline constexpr int64_t kDefaultCheckpointEvery = 10000;
 inline constexpr int32_t kDefaultSamplesPerDecade = 10;  // with logarithmic telemetry spacing
+
+// The largest r of g(r) (output.rdfMaxDistance unset): L/2 when the forces sum all pairs anyway
+// (minimum image with charge); otherwise kRdfMeanSpacings mean spacings n^(-1/3), about 134
+// neighbours per particle, so that a sample is O(N) and costs less than a PPPM step (measured
+// in docs/interfaces.md). Up to N = (2 kRdfMeanSpacings)^3 = 512 that is L/2 all the same.
+inline constexpr double kRdfMeanSpacings = 4.0;
+inline double DefaultRdfMaxDistance(int64_t particles, double box_length, bool all_pairs_forces) {
+  const double half = 0.5 * box_length;
+  if (all_pairs_forces) return half;
+  const double spacing = box_length / std::cbrt(static_cast<double>(particles));  // n^(-1/3)
+  return std::min(half, kRdfMeanSpacings * spacing);
+}
 
 }  // namespace granq

@@ -1,0 +1,324 @@
+#include "granq/collision/contact_time_drift.h"
+
+#include <algorithm>
+#include <cmath>
+
+#include "granq/error.h"
+
+namespace granq {
+namespace {
+
+// Events per sphere and drift beyond which its contacts are no longer predicted (inelastic
+// collapse: a cluster with e_n < 1 can collide without end in finite time). Its rest of the
+// drift is free flight, and the end-of-drift check collides what overlaps.
+constexpr int64_t kMaxEventsPerSphere = 1000;
+
+}  // namespace
+
+ContactTimeDrift::ContactTimeDrift(const PeriodicBox& box, double diameter, int64_t particles)
+    : box_(box), diameter_(diameter), particles_(particles) {
+  partner_start_.assign(static_cast<size_t>(particles) + 1, 0);
+  fill_.assign(static_cast<size_t>(particles), 0);
+  local_time_.assign(static_cast<size_t>(particles), 0.0);
+  count_.assign(static_cast<size_t>(particles), 0);
+  contact_.resize(1);
+}
+
+void ContactTimeDrift::BuildCandidates(const Eigen::ArrayX3d& position, double range) {
+  // A grid of cells much wider than needed would list far too many pairs: rebuild it when the
+  // range has grown past it or shrunk well below it (rare: the adaptive step changes slowly).
+  if (!grid_ || range > grid_range_ || range < 0.7 * grid_range_) {
+    grid_range_ = range;
+    grid_.emplace(box_, range, particles_);
+  }
+  grid_->Build(position);
+  const double range2 = range * range;
+  pairs_.clear();
+  grid_->ForEachPairWithin([&](int i, int j, double, double, double, double r2) {
+    if (r2 < range2) pairs_.emplace_back(std::min(i, j), std::max(i, j));
+  });
+  // Partners per sphere, in pair order.
+  std::fill(partner_start_.begin(), partner_start_.end(), 0);
+  for (const auto& [i, j] : pairs_) {
+    ++partner_start_[i + 1];
+    ++partner_start_[j + 1];
+  }
+  for (int64_t i = 0; i < particles_; ++i) partner_start_[i + 1] += partner_start_[i];
+  partners_.resize(static_cast<size_t>(partner_start_[particles_]));
+  std::copy(partner_start_.begin(), partner_start_.end() - 1, fill_.begin());
+  for (const auto& [i, j] : pairs_) {
+    partners_[fill_[i]++] = j;
+    partners_[fill_[j]++] = i;
+  }
+}
+
+void ContactTimeDrift::AdvanceTo(ParticleState& state, int i, double time) const {
+  const double dt = time - local_time_[i];
+  state.position(i, 0) += dt * state.velocity(i, 0);
+  state.position(i, 1) += dt * state.velocity(i, 1);
+  state.position(i, 2) += dt * state.velocity(i, 2);
+}
+
+void ContactTimeDrift::Predict(const ParticleState& state, int i, int j, double drift_end) {
+  if (i > j) std::swap(i, j);
+  if (count_[i] >= kMaxEventsPerSphere || count_[j] >= kMaxEventsPerSphere) {
+    capped_ = true;
+    return;
+  }
+  const double t0 = std::max(local_time_[i], local_time_[j]);
+  const double ti = t0 - local_time_[i], tj = t0 - local_time_[j];
+  const auto& r = state.position;
+  const auto& v = state.velocity;
+  double dr[3], dv[3];
+  for (int k = 0; k < 3; ++k) {
+    // Positions leave [0, L) by at most the reach during a drift: round to the nearest image.
+    double d = (r(i, k) + ti * v(i, k)) - (r(j, k) + tj * v(j, k));
+    d -= box_.length * std::nearbyint(d / box_.length);
+    dr[k] = d;
+    dv[k] = v(i, k) - v(j, k);
+  }
+  const double b = dr[0] * dv[0] + dr[1] * dv[1] + dr[2] * dv[2];
+  if (b >= 0.0) return;  // separating: no contact ahead
+  const double c = dr[0] * dr[0] + dr[1] * dr[1] + dr[2] * dr[2] - diameter_ * diameter_;
+  double t = t0;  // already overlapping and approaching: collide at once
+  if (c > 0.0) {
+    const double v2 = dv[0] * dv[0] + dv[1] * dv[1] + dv[2] * dv[2];
+    const double discriminant = b * b - v2 * c;
+    if (discriminant <= 0.0) return;  // passes by
+    t = t0 + c / (-b + std::sqrt(discriminant));
+  }
+  if (t >= drift_end) return;
+  heap_.push_back({t, i, j, count_[i], count_[j]});
+  std::push_heap(heap_.begin(), heap_.end(), Later);
+}
+
+void ContactTimeDrift::PairForce(const Eigen::ArrayX3d& position, int i, int j,
+                                 double* force) const {
+  double dr[3];
+  for (int k = 0; k < 3; ++k) {
+    const double d = position(i, k) - position(j, k);
+    dr[k] = d - box_.length * std::nearbyint(d / box_.length);
+  }
+  const double r2 = dr[0] * dr[0] + dr[1] * dr[1] + dr[2] * dr[2];
+  const double f = pair_kick_ / (r2 * std::sqrt(r2));
+  for (int k = 0; k < 3; ++k) force[k] = f * dr[k];
+}
+
+void ContactTimeDrift::FinishKicks(ParticleState& state) const {
+  if (pair_kick_ == 0.0) return;
+  for (const Touch& t : touches_) {
+    if (t.pending) {
+      // Split for a contact that did not come (a third sphere intervened): the pair's start
+      // kick back to the whole step's dt/2, plain velocity Verlet for it.
+      double start_force[3];
+      PairForce(start_position_, t.i, t.j, start_force);
+      for (int k = 0; k < 3; ++k) {
+        const double dv = (0.5 * dt_ - t.start_kick) * start_force[k];
+        state.velocity(t.i, k) += dv;
+        state.velocity(t.j, k) -= dv;
+      }
+      continue;
+    }
+    double end_force[3];
+    PairForce(state.position, t.i, t.j, end_force);
+    const double after = dt_ - t.time;
+    for (int k = 0; k < 3; ++k) {
+      const double dv = 0.5 * (after - dt_) * end_force[k];
+      state.velocity(t.i, k) += dv;
+      state.velocity(t.j, k) -= dv;
+    }
+  }
+}
+
+bool ContactTimeDrift::PreCorrect(ParticleState& state, const Event& e, double dt) {
+  auto& v = state.velocity;
+  double force[3], dr[3], dv[3];
+  PairForce(start_position_, e.i, e.j, force);
+  for (int k = 0; k < 3; ++k) {
+    const double d = start_position_(e.i, k) - start_position_(e.j, k);
+    dr[k] = d - box_.length * std::nearbyint(d / box_.length);
+    dv[k] = v(e.i, k) - v(e.j, k);
+  }
+  const double c = dr[0] * dr[0] + dr[1] * dr[1] + dr[2] * dr[2] - diameter_ * diameter_;
+  if (c <= 0.0) return false;  // touching at the start: nothing to split
+  // The drift velocity with the pair force for tau/2 instead of dt/2 depends on tau, the
+  // contact time of that velocity: a fixed point, converging fast since the pair force changes
+  // the velocity by a small fraction within a step.
+  double tau = e.time;
+  bool converged = false;
+  for (int iteration = 0; iteration < 20 && !converged; ++iteration) {
+    double u[3];
+    for (int k = 0; k < 3; ++k) u[k] = dv[k] + (tau - dt) * force[k];
+    const double b = dr[0] * u[0] + dr[1] * u[1] + dr[2] * u[2];
+    const double u2 = u[0] * u[0] + u[1] * u[1] + u[2] * u[2];
+    const double discriminant = b * b - u2 * c;
+    if (b >= 0.0 || discriminant <= 0.0) return false;  // the split motion misses
+    const double next = c / (-b + std::sqrt(discriminant));
+    if (!(next < dt)) return false;
+    converged = std::abs(next - tau) <= 1e-13 * dt;
+    tau = next;
+  }
+  if (!converged) return false;
+  for (int k = 0; k < 3; ++k) {
+    const double kick = 0.5 * (tau - dt) * force[k];
+    v(e.i, k) += kick;
+    v(e.j, k) -= kick;
+  }
+  for (int p : {e.i, e.j}) {
+    if (v.row(p).square().sum() > bound_ * bound_) beyond_bound_ = true;
+  }
+  touches_.push_back({e.i, e.j, tau, {}, true, 0.5 * tau});
+  // The velocities changed: every contact of the two is predicted again, this one included.
+  for (int p : {e.i, e.j}) {
+    ++count_[p];
+    for (int k = partner_start_[p]; k < partner_start_[p + 1]; ++k) {
+      Predict(state, p, partners_[k], dt);
+    }
+  }
+  return true;
+}
+
+int64_t ContactTimeDrift::Drift(ParticleState& state, double dt, const CollisionOperator& collision,
+                                double pair_kick) {
+  const Eigen::Index n = state.position.rows();
+  dt_ = dt;
+  pair_kick_ = pair_kick;
+  touches_.clear();
+  if (pair_kick_ != 0.0) start_position_ = state.position;
+  auto& v = state.velocity;
+  const double max_speed = std::sqrt(v.square().rowwise().sum().maxCoeff());
+  const double bound = kSpeedMargin * max_speed;
+  bound_ = bound;
+  const double range = diameter_ + 2.0 * bound * dt;
+  // Contacts are found by the nearest image of each pair: a sphere must not reach two images.
+  if (range > 0.5 * box_.length) {
+    throw Error(
+        "CONTACT_TIME: spheres move too far in one step for this box (a fixed timeStep "
+        "too large?)");
+  }
+  BuildCandidates(state.position, range);
+  std::fill(local_time_.begin(), local_time_.end(), 0.0);
+  std::fill(count_.begin(), count_.end(), 0);
+  heap_.clear();
+  for (const auto& [i, j] : pairs_) Predict(state, i, j, dt);
+
+  int64_t collisions = 0;
+  beyond_bound_ = false;
+  capped_ = false;
+  while (!heap_.empty()) {
+    std::pop_heap(heap_.begin(), heap_.end(), Later);
+    const Event e = heap_.back();
+    heap_.pop_back();
+    if (e.count_i != count_[e.i] || e.count_j != count_[e.j]) {
+      ++stale_events_;  // a partner collided since the prediction
+      continue;
+    }
+    Touch* touch = nullptr;
+    if (count_[e.i] > 0 && count_[e.j] > 0) {  // a touch changed the counts of both
+      for (Touch& t : touches_) {
+        if (t.i == e.i && t.j == e.j) touch = &t;
+      }
+    }
+    // A pair's first contact while both still fly from the start of the drift: give the pair
+    // the drift velocity of the split step (its own force for tau/2 before the drift, not dt/2)
+    // and predict the contact again with it.
+    if (pair_kick_ != 0.0 && touch == nullptr && count_[e.i] == 0 && count_[e.j] == 0 &&
+        PreCorrect(state, e, dt)) {
+      continue;
+    }
+    for (int p : {e.i, e.j}) {
+      AdvanceTo(state, p, e.time);
+      local_time_[p] = e.time;
+    }
+    double dr[3];
+    for (int k = 0; k < 3; ++k) {
+      double d = state.position(e.i, k) - state.position(e.j, k);
+      dr[k] = d - box_.length * std::nearbyint(d / box_.length);
+    }
+    const double distance = std::sqrt(dr[0] * dr[0] + dr[1] * dr[1] + dr[2] * dr[2]);
+    const double inv = distance > 0.0 ? 1.0 / distance : 0.0;
+    contact_[0] = {e.i, e.j, dr[0] * inv, dr[1] * inv, dr[2] * inv, distance};
+    // The pair's first contact in this drift: its own force acts for tau before it, as the
+    // trapezoid of F_0 and F_c: the part not yet given is added before the reflection.
+    bool first_touch = false;
+    if (pair_kick_ != 0.0 && (touch == nullptr || touch->pending)) {
+      first_touch = true;
+      if (touch == nullptr) {
+        touches_.push_back({e.i, e.j, e.time, {}, false, 0.5 * dt});
+        touch = &touches_.back();
+      }
+      touch->time = e.time;
+      touch->pending = false;
+      double start_force[3];
+      PairForce(start_position_, e.i, e.j, start_force);
+      PairForce(state.position, e.i, e.j, touch->contact_force);
+      for (int k = 0; k < 3; ++k) {
+        const double dv = 0.5 * e.time * (start_force[k] + touch->contact_force[k]) -
+                          touch->start_kick * start_force[k];
+        v(e.i, k) += dv;
+        v(e.j, k) -= dv;
+      }
+    }
+    const bool collided = collision.Resolve(contact_, state) > 0;
+    if (first_touch) {
+      // The first half of the pair kick after the contact, before the pair drifts on.
+      for (int k = 0; k < 3; ++k) {
+        const double dv = 0.5 * (dt - e.time) * touch->contact_force[k];
+        v(e.i, k) += dv;
+        v(e.j, k) -= dv;
+      }
+    }
+    if (!collided && !first_touch) continue;  // rounding: no longer approaching
+    if (collided) ++collisions;
+    // Velocities changed (by the collision or the kick): later contacts are predicted anew.
+    for (int p : {e.i, e.j}) {
+      ++count_[p];
+      if (v.row(p).square().sum() > bound * bound) beyond_bound_ = true;
+    }
+    for (int p : {e.i, e.j}) {
+      for (int k = partner_start_[p]; k < partner_start_[p + 1]; ++k) {
+        Predict(state, p, partners_[k], dt);
+      }
+    }
+  }
+  heap_.clear();
+
+  for (Eigen::Index i = 0; i < n; ++i) {
+    AdvanceTo(state, static_cast<int>(i), dt);
+    for (int k = 0; k < 3; ++k) state.position(i, k) = box_.Wrap(state.position(i, k));
+  }
+  // A sphere sped past the bound, or the event loop gave up: the candidates may have missed a
+  // contact, so look at every pair closer than d.
+  const bool complete = !beyond_bound_ && !capped_;
+  if (!complete) BuildCandidates(state.position, diameter_);
+  collisions += CheckOverlaps(state, collision, !complete);
+  return collisions;
+}
+
+int64_t ContactTimeDrift::CheckOverlaps(ParticleState& state, const CollisionOperator& collision,
+                                        bool resolve) {
+  const auto& r = state.position;
+  const double d2 = diameter_ * diameter_;
+  double min_distance = diameter_;
+  int64_t late = 0;
+  for (const auto& [i, j] : pairs_) {
+    const double dx = box_.MinimumImage(r(i, 0) - r(j, 0));
+    const double dy = box_.MinimumImage(r(i, 1) - r(j, 1));
+    const double dz = box_.MinimumImage(r(i, 2) - r(j, 2));
+    const double r2 = dx * dx + dy * dy + dz * dz;
+    if (r2 >= d2) continue;
+    const double distance = std::sqrt(r2);
+    min_distance = std::min(min_distance, distance);
+    // Overlaps of rounding size (a pair that just collided) separate; only a missed contact
+    // still approaches.
+    if (!resolve) continue;
+    const double inv = distance > 0.0 ? 1.0 / distance : 0.0;
+    contact_[0] = {i, j, dx * inv, dy * inv, dz * inv, distance};
+    late += collision.Resolve(contact_, state);
+  }
+  last_overlap_ = (diameter_ - min_distance) / diameter_;
+  late_contacts_ += late;
+  return late;
+}
+
+}  // namespace granq

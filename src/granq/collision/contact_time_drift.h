@@ -1,0 +1,125 @@
+// The drift of a velocity-Verlet step with exact hard-sphere contacts (collisionDetection:
+// CONTACT_TIME; docs/physics.md, Collision detection). Velocity Verlet splits the step into
+// half kick, drift and half kick; during the drift every sphere moves on a straight line with
+// its half-kicked velocity, so the contact time of a pair solves a quadratic exactly:
+//   |r_ij + v_ij t| = d,  t = (r_ij^2 - d^2) / (-b + sqrt(b^2 - v_ij^2 (r_ij^2 - d^2))),
+//   b = r_ij . v_ij < 0
+// (the root without cancellation). The contacts inside the drift are collided in time order,
+// event-driven (Alder & Wainwright 1959; Rapaport, The Art of Molecular Dynamics Simulation,
+// ch. 14): each collision changes the two partners' velocities and their later contacts are
+// predicted anew. The splitting kick(F/2) o hard-sphere flow(dt) o kick(F/2) leaves no pair
+// overlapping, and the step is bounded by the force resolution, not by overlaps.
+//
+// The kicks of velocity Verlet let the force act for dt/2 before the drift and dt/2 after it.
+// For a pair that touches at time tau within the drift that is wrong where it matters most:
+// the reflection reverses the impulse received before the contact. Left alone, this heats an
+// elastic charged gas at first order in dt per collision. So the pair's own Coulomb force is
+// integrated as two velocity-Verlet steps split at the contact, tau and dt - tau long:
+//   kick (tau/2) F_0, drift tau, kick (tau/2) F_c, reflect, kick ((dt - tau)/2) F_c,
+//   drift dt - tau, kick ((dt - tau)/2) F_1,
+// with F_0, F_c, F_1 the pair force at the start, at the contact and at the end. The drift
+// velocity before the contact depends on tau, which depends on it: a fixed point (PreCorrect).
+// Forces of all other pairs keep the kicks of the whole step. The pair impulses are equal and
+// opposite, so momentum stays conserved.
+//
+// The candidates are the pairs closer than d + reach at the start of the drift, reach being
+// twice the fastest sphere's displacement (with a margin): any pair that touches within the
+// drift is among them. A collision can make a sphere faster than that bound; then the end of
+// the drift is checked for overlapping approaching pairs the list may have missed, which are
+// collided there as the seed's overlap rule does (and counted: late_contacts()).
+#pragma once
+
+#include <Eigen/Core>
+#include <cstdint>
+#include <optional>
+#include <vector>
+
+#include "granq/cell_grid.h"
+#include "granq/collision/collision_operator.h"
+#include "granq/particle_state.h"
+#include "granq/periodic_box.h"
+
+namespace granq {
+
+class ContactTimeDrift {
+ public:
+  // Margin of the candidate reach over twice the fastest sphere's displacement, so that spheres
+  // sped up by a collision up to this factor are still covered.
+  static constexpr double kSpeedMargin = 1.25;
+
+  ContactTimeDrift(const PeriodicBox& box, double diameter, int64_t particles);
+
+  // Moves every sphere by dt with its velocity, colliding the pairs that touch on the way at their
+  // contact times, in time order; positions end wrapped into [0, L). Returns the collisions.
+  // pair_kick = q^2 / m: the pair force per unit mass is pair_kick r_ij / r^3 (0: no charge).
+  int64_t Drift(ParticleState& state, double dt, const CollisionOperator& collision,
+                double pair_kick);
+  // After the closing half kick: the pieces of the pair kicks after each first contact.
+  void FinishKicks(ParticleState& state) const;
+
+  // Largest overlap (d - r) / d among the candidates at the end of the last drift (rounding only,
+  // unless a contact was late).
+  double last_overlap() const { return last_overlap_; }
+  // Collisions found only at the end of a drift, as overlaps (the candidate list was incomplete).
+  int64_t late_contacts() const { return late_contacts_; }
+  // Events popped from the queue that were no longer valid (for tests and benchmarks).
+  int64_t stale_events() const { return stale_events_; }
+
+ private:
+  struct Event {
+    double time;
+    int i, j;                  // i < j
+    int64_t count_i, count_j;  // collision counts of i and j when predicted
+  };
+  // Min-heap order: earliest first, ties by (i, j), so the order never depends on the heap.
+  static bool Later(const Event& a, const Event& b) {
+    if (a.time != b.time) return a.time > b.time;
+    if (a.i != b.i) return a.i > b.i;
+    return a.j > b.j;
+  }
+
+  void BuildCandidates(const Eigen::ArrayX3d& position, double range);
+  // Predicts the next contact of i and j (if before the drift ends) from their current positions.
+  void Predict(const ParticleState& state, int i, int j, double drift_end);
+  void AdvanceTo(ParticleState& state, int i, double time) const;
+  int64_t CheckOverlaps(ParticleState& state, const CollisionOperator& collision, bool resolve);
+
+  // The pair force per unit mass on i, pair_kick r_ij / r^3, at the given positions.
+  void PairForce(const Eigen::ArrayX3d& position, int i, int j, double* force) const;
+  // Gives a fresh pair about to touch the drift velocity of the step split at its contact;
+  // false (nothing changed) when that motion would not touch within the drift.
+  bool PreCorrect(ParticleState& state, const Event& e, double dt);
+
+  struct Touch {
+    int i, j;
+    double time;              // of the pair's first contact in the drift
+    double contact_force[3];  // the pair force per unit mass on i at the contact
+    bool pending;             // drift velocity split for the contact, contact not reached yet
+    double start_kick;        // how long the pair force at the start acted before the drift
+  };
+
+  PeriodicBox box_;
+  double diameter_;
+  double dt_ = 0.0;
+  double pair_kick_ = 0.0;
+  std::vector<Touch> touches_;
+  Eigen::ArrayX3d start_position_;  // at the start of the drift, for F_0
+  int64_t particles_;
+  std::optional<CellGrid> grid_;  // rebuilt only when the needed range grows
+  double grid_range_ = 0.0;
+  // Candidate partners per sphere (CSR): partners_[partner_start_[i] .. partner_start_[i + 1]).
+  std::vector<std::pair<int, int>> pairs_;  // i < j, in the grid's (deterministic) order
+  std::vector<int> partner_start_, partners_, fill_;
+  std::vector<double> local_time_;  // time within the drift each sphere's position is at
+  std::vector<int64_t> count_;      // collisions of each sphere in this drift
+  std::vector<Event> heap_;
+  std::vector<Contact> contact_;  // one at a time, for the operator
+  double bound_ = 0.0;            // speed the candidates cover in this drift
+  bool beyond_bound_ = false;     // a sphere got faster than bound_
+  bool capped_ = false;           // a sphere reached kMaxEventsPerSphere
+  double last_overlap_ = 0.0;
+  int64_t late_contacts_ = 0;
+  int64_t stale_events_ = 0;
+};
+
+}  // namespace granq
