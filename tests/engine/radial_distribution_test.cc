@@ -100,7 +100,11 @@ INSTANTIATE_TEST_SUITE_P(
         CellCase{"FewParticlesShortRange", 300, 8.0, 0.9, 20, true},
         // Near L/2: fewer than 3 cells of side r_max, the all-pairs loop.
         CellCase{"NearHalfTheBoxFallsBackToAllPairs", 2000, 15.0, 0.45 * 15.0, 60, false},
-        CellCase{"HalfTheBox", 1000, 10.0, 5.0, 30, false}),
+        CellCase{"HalfTheBox", 1000, 10.0, 5.0, 30, false},
+        // 2 L / r_max a whole number up to rounding: the cell reach computes as 2 + 4e-16, and
+        // must be taken as 2 (3 overran the neighbour ranges).
+        CellCase{"ReachRoundsAboveTwoCells", 10000, 24.56249010133272, 2.889704717514879, 30,
+                 true}),
     [](const ::testing::TestParamInfo<CellCase>& param_info) {
       return std::string(param_info.param.name);
     });

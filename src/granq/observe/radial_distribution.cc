@@ -118,7 +118,10 @@ RadialDistribution::Cells RadialDistribution::ChooseCells(double box_length, dou
       std::min({std::floor(kSubdivisions * box_length / reach),
                 std::ceil(std::cbrt(static_cast<double>(particles))), kMaxCellsPerSide});
   if (m < 3.0) return {};
-  const int k = static_cast<int>(std::ceil(reach / (box_length / m)));
+  // At most kSubdivisions cells out, since m <= kSubdivisions L / reach; the ceiling of a ratio
+  // that is 2 exactly can round to 3, which the neighbour ranges (kMaxRuns) are not sized for.
+  const int k = std::min(static_cast<int>(kSubdivisions),
+                         static_cast<int>(std::ceil(reach / (box_length / m))));
   // Neighbour ranges cx - K .. cx + K must not wrap onto each other (a pair counted twice).
   if (2 * k + 1 > static_cast<int>(m)) return {};
   return {static_cast<int>(m), k};
@@ -134,7 +137,8 @@ RadialDistribution::RadialDistribution(Eigen::Index particles, const PeriodicBox
       box_(box),
       bins_(std::max(1, bins)),
       window_(std::max(0, window)),
-      max_distance_(max_distance > 0.0 ? max_distance : 0.5 * box.length),
+      max_distance_(max_distance > 0.0 ? std::min(max_distance, 0.5 * box.length)
+                                       : 0.5 * box.length),
       bin_width_(max_distance_ / bins_) {
   const Cells cells = ChooseCells(box.length, max_distance_, particles);
   cells_per_side_ = cells.per_side;
