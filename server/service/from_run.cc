@@ -7,6 +7,7 @@
 
 #include "granq/model/defaults.h"
 #include "spec/convert.h"
+#include "spec/validate.h"
 
 namespace granq::server {
 
@@ -58,13 +59,11 @@ Status ResolveFromRun(const JobManager& manager, granq::v1::RunSpec* spec, std::
   const bool default_rule = !output->has_rdf_max_distance() ||
                             (default_r_max && output->rdf_max_distance() == *default_r_max);
   const double half_box = 0.5 * snapshot.box_length;
-  if (!default_rule && output->rdf_max_distance() > half_box * (1.0 + 1e-9)) {
-    char text[160];
-    std::snprintf(text, sizeof text,
-                  "output.rdfMaxDistance = %.17g: must be (0, %.6g] (half the box side of "
-                  "initial.fromRun)",
-                  output->rdf_max_distance(), half_box);
-    return {StatusCode::kInvalidArgument, text};
+  if (!default_rule) {
+    if (auto error =
+            granq::spec::CheckRdfMaxDistance(output->rdf_max_distance(), snapshot.box_length)) {
+      return {StatusCode::kInvalidArgument, error->Message() + " of initial.fromRun"};
+    }
   }
   spec->clear_packing_fraction();
   spec->set_box_length(snapshot.box_length);

@@ -21,14 +21,9 @@ std::string RunErrorMessage(const std::exception& e) {
 }
 
 const char* CoulombMethodName(granq::v1::CoulombMethod method) {
-  switch (method) {
-    case granq::v1::EWALD:
-      return "EWALD";
-    case granq::v1::PPPM:
-      return "PPPM";
-    default:
-      return "MINIMUM_IMAGE";
-  }
+  const bool known =
+      granq::v1::CoulombMethod_IsValid(method) && method != granq::v1::COULOMB_METHOD_UNSPECIFIED;
+  return granq::v1::CoulombMethod_Name(known ? method : granq::v1::MINIMUM_IMAGE).c_str();
 }
 
 }  // namespace granq::server

@@ -71,6 +71,7 @@ class RunHost {
 google::protobuf::Timestamp WallClockNow();
 // What a run error says to its owner: a store error without its SQL.
 std::string RunErrorMessage(const std::exception& e);
+// The method as specs name it (UNSPECIFIED is MINIMUM_IMAGE); protobuf's static names.
 const char* CoulombMethodName(granq::v1::CoulombMethod method);
 
 class RunExecutor {

@@ -340,26 +340,15 @@ class Validator {
                  0, kMaxPeriod, " (0 = final checkpoint only)");
   }
 
-  // (0, L/2]: minimum image sees pairs up to half the box side. L/2 computed elsewhere may
-  // differ in the last bits (another cbrt): up to 1e-12 above passes, and the engine takes L/2
-  // (granq::RdfMaxDistance). Without a known box (other fields invalid, or the box of
-  // initial.fromRun) only (0, inf).
+  // Without a known box (other fields invalid, or the box of initial.fromRun) only (0, inf).
   void CheckRdfMaxDistance(double value) {
-    const bool positive = std::isfinite(value) && value > 0.0;
     if (!box_length_) {
-      if (!positive) Add("output.rdfMaxDistance", FormatValue(value), "> 0, finite");
+      if (!(std::isfinite(value) && value > 0.0)) {
+        Add("output.rdfMaxDistance", FormatValue(value), "> 0, finite");
+      }
       return;
     }
-    const double half = 0.5 * *box_length_;
-    if (positive && value <= half * (1.0 + 1e-12)) return;
-    // 6 digits, rounded down if need be, so that the bound shown is itself allowed.
-    char text[40];
-    std::snprintf(text, sizeof text, "%.6g", half);
-    if (std::strtod(text, nullptr) > half) {
-      std::snprintf(text, sizeof text, "%.6g", half * (1 - 5e-6));
-    }
-    Add("output.rdfMaxDistance", FormatValue(value),
-        std::string("(0, ") + text + "] (half the box side)");
+    if (auto error = spec::CheckRdfMaxDistance(value, *box_length_)) errors_.push_back(*error);
   }
 
   void CheckInitial() {
@@ -496,6 +485,19 @@ class Validator {
 
 std::vector<granq::FieldError> ValidateRunSpec(const granq::v1::RunSpec& spec) {
   return Validator(spec).Run();
+}
+
+std::optional<granq::FieldError> CheckRdfMaxDistance(double value, double box_length) {
+  // (0, L/2]: minimum image sees pairs up to half the box side.
+  const double half = 0.5 * box_length;
+  if (std::isfinite(value) && value > 0.0 && value <= half * (1.0 + 1e-12)) return std::nullopt;
+  // 6 digits, rounded down if need be, so that the bound shown is itself allowed.
+  char text[40];
+  std::snprintf(text, sizeof text, "%.6g", half);
+  if (std::strtod(text, nullptr) > half)
+    std::snprintf(text, sizeof text, "%.6g", half * (1 - 5e-6));
+  return granq::FieldError{"output.rdfMaxDistance", FormatValue(value),
+                           std::string("(0, ") + text + "] (half the box side)"};
 }
 
 }  // namespace granq::spec

@@ -2,6 +2,7 @@
 // specification). Thread-safe (no shared state).
 #pragma once
 
+#include <optional>
 #include <vector>
 
 #include "granq/v1/run_spec.pb.h"
@@ -19,6 +20,12 @@ namespace granq::spec {
 // A fromRun reference is checked for form only; only the service can resolve it. Given
 // resources are checked against their ranges; unset ones are estimated at submit (resources.h).
 [[nodiscard]] std::vector<granq::FieldError> ValidateRunSpec(const granq::v1::RunSpec& spec);
+
+// output.rdfMaxDistance = value against a box of side box_length: nullopt when it is in
+// (0, L/2] (up to 1e-12 above L/2: L computed elsewhere may differ in the last bits, and the
+// engine takes L/2), else the error naming the allowed range, e.g. "(0, 8.06] (half the box
+// side)".
+[[nodiscard]] std::optional<granq::FieldError> CheckRdfMaxDistance(double value, double box_length);
 
 // The characters of a run's or a study's name: [A-Za-z0-9 ._:-] (no quotes, no control
 // characters: names end up in file names, logs and plot titles).

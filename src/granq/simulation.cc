@@ -113,9 +113,10 @@ void Simulation::Step() {
   // ... new forces, one evaluation per step ... v += dt (a_old + a_new) / 2.
   potential_energy_ = coulomb_->ComputeForces(s.position, s.force);
   s.velocity += half_kick * s.force;
-  if (contact_time_drift_) contact_time_drift_->FinishKicks(s);
 
-  if (!contact_time_drift_) {
+  if (contact_time_drift_) {
+    contact_time_drift_->FinishKicks(s);
+  } else {
     // OVERLAP: hard-sphere collisions of approaching overlapping pairs on the new positions.
     overlap = contacts_detector_->Find(s.position, &contacts_);
     // A pair separated by one collision can be turned back onto its partner by a later one

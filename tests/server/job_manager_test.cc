@@ -782,6 +782,17 @@ TEST_F(JobManagerTest, AFromRunSourceMustBeReadableByTheSubmitter) {
   const auto first = manager_->ReadSnapshot(result.value.id(), 0);
   ASSERT_TRUE(first.ok()) << first.status.message;
   EXPECT_TRUE((first.value.snapshot.position == last.value.snapshot.position).all());
+  // The g(r) range follows the source's box: unset, the default rule for it; given, at most
+  // half of it (INVALID_ARGUMENT naming the field and the range).
+  const double half_box = 0.5 * last.value.snapshot.box_length;
+  EXPECT_EQ(result.value.spec().output().rdf_max_distance(), half_box);  // 100 spheres: L/2
+  RunSpec too_far = next;
+  too_far.mutable_output()->set_rdf_max_distance(1.01 * half_box);
+  const auto refused = manager_->Submit(too_far, "admin", "", AnyOwner);
+  EXPECT_EQ(refused.status.code, StatusCode::kInvalidArgument);
+  EXPECT_TRUE(Contains(refused.status.message, "output.rdfMaxDistance")) << refused.status.message;
+  EXPECT_TRUE(Contains(refused.status.message, "(half the box side) of initial.fromRun"))
+      << refused.status.message;
   // A source that does not exist: INVALID_ARGUMENT naming the field.
   next.mutable_initial()->mutable_from_run()->set_run_id("r000000000000");
   result = manager_->Submit(next, "alice", "", AnyOwner);

@@ -136,11 +136,9 @@ _SAMPLE_FIELDS = [(f.name, np.int64 if f.type in (f.TYPE_INT64, f.TYPE_INT32) el
                   for f in pb.TelemetrySample.DESCRIPTOR.fields]
 
 
-class Run:
-    """A run of granqd. ``id``, ``state`` (a name: QUEUED, RUNNING, SUCCEEDED, FAILED,
-    CANCELLED) and ``message`` (the granq.v1.Run as last read) are kept up to date by
-    refresh(), wait() and cancel().
-    """
+class _Job:
+    """A run or a study of granqd as last read: ``message``, its ``id`` and ``state`` (a name:
+    QUEUED, RUNNING, SUCCEEDED, FAILED, CANCELLED)."""
 
     def __init__(self, client, message):
         self._client = client
@@ -153,6 +151,12 @@ class Run:
     @property
     def state(self):
         return pb.RunState.Name(self.message.state)
+
+
+class Run(_Job):
+    """A run of granqd. ``id``, ``state`` and ``message`` (the granq.v1.Run as last read) are
+    kept up to date by refresh(), wait() and cancel().
+    """
 
     @property
     def ended(self):
@@ -342,20 +346,8 @@ class StudyResults:
                 np.asarray(p.rdf_g_standard_error, dtype=np.float64))
 
 
-class Study:
-    """A study of granqd: ``id``, ``state`` (a name), ``message`` (the granq.v1.Study)."""
-
-    def __init__(self, client, message):
-        self._client = client
-        self.message = message
-
-    @property
-    def id(self):
-        return self.message.id
-
-    @property
-    def state(self):
-        return pb.RunState.Name(self.message.state)
+class Study(_Job):
+    """A study of granqd: ``id``, ``state`` and ``message`` (the granq.v1.Study)."""
 
     def __repr__(self):
         c = self.message.counts

@@ -13,7 +13,24 @@ namespace {
 // drift is free flight, and the end-of-drift check collides what overlaps.
 constexpr int64_t kMaxEventsPerSphere = 1000;
 
+// Adds dv to v_i and -dv to v_j: an impulse pair, so momentum stays conserved.
+void OppositeKicks(Eigen::ArrayX3d& v, int i, int j, const double* dv) {
+  for (int k = 0; k < 3; ++k) {
+    v(i, k) += dv[k];
+    v(j, k) -= dv[k];
+  }
+}
+
 }  // namespace
+
+double ContactTimeDrift::NearestImage(double d) const {
+  // Positions leave [0, L) by at most the reach during a drift: round to the nearest image.
+  return d - box_.length * std::nearbyint(d / box_.length);
+}
+
+void ContactTimeDrift::Separation(const Eigen::ArrayX3d& position, int i, int j, double* dr) const {
+  for (int k = 0; k < 3; ++k) dr[k] = NearestImage(position(i, k) - position(j, k));
+}
 
 ContactTimeDrift::ContactTimeDrift(const PeriodicBox& box, double diameter, int64_t particles)
     : box_(box), diameter_(diameter), particles_(particles) {
@@ -59,7 +76,7 @@ void ContactTimeDrift::AdvanceTo(ParticleState& state, int i, double time) const
   state.position(i, 2) += dt * state.velocity(i, 2);
 }
 
-void ContactTimeDrift::Predict(const ParticleState& state, int i, int j, double drift_end) {
+void ContactTimeDrift::Predict(const ParticleState& state, int i, int j) {
   if (i > j) std::swap(i, j);
   if (count_[i] >= kMaxEventsPerSphere || count_[j] >= kMaxEventsPerSphere) {
     capped_ = true;
@@ -71,10 +88,7 @@ void ContactTimeDrift::Predict(const ParticleState& state, int i, int j, double 
   const auto& v = state.velocity;
   double dr[3], dv[3];
   for (int k = 0; k < 3; ++k) {
-    // Positions leave [0, L) by at most the reach during a drift: round to the nearest image.
-    double d = (r(i, k) + ti * v(i, k)) - (r(j, k) + tj * v(j, k));
-    d -= box_.length * std::nearbyint(d / box_.length);
-    dr[k] = d;
+    dr[k] = NearestImage((r(i, k) + ti * v(i, k)) - (r(j, k) + tj * v(j, k)));
     dv[k] = v(i, k) - v(j, k);
   }
   const double b = dr[0] * dv[0] + dr[1] * dv[1] + dr[2] * dv[2];
@@ -87,7 +101,7 @@ void ContactTimeDrift::Predict(const ParticleState& state, int i, int j, double 
     if (discriminant <= 0.0) return;  // passes by
     t = t0 + c / (-b + std::sqrt(discriminant));
   }
-  if (t >= drift_end) return;
+  if (t >= dt_) return;
   heap_.push_back({t, i, j, count_[i], count_[j]});
   std::push_heap(heap_.begin(), heap_.end(), Later);
 }
@@ -95,10 +109,7 @@ void ContactTimeDrift::Predict(const ParticleState& state, int i, int j, double 
 void ContactTimeDrift::PairForce(const Eigen::ArrayX3d& position, int i, int j,
                                  double* force) const {
   double dr[3];
-  for (int k = 0; k < 3; ++k) {
-    const double d = position(i, k) - position(j, k);
-    dr[k] = d - box_.length * std::nearbyint(d / box_.length);
-  }
+  Separation(position, i, j, dr);
   const double r2 = dr[0] * dr[0] + dr[1] * dr[1] + dr[2] * dr[2];
   const double f = pair_kick_ / (r2 * std::sqrt(r2));
   for (int k = 0; k < 3; ++k) force[k] = f * dr[k];
@@ -110,35 +121,27 @@ void ContactTimeDrift::FinishKicks(ParticleState& state) const {
     if (t.pending) {
       // Split for a contact that did not come (a third sphere intervened): the pair's start
       // kick back to the whole step's dt/2, plain velocity Verlet for it.
-      double start_force[3];
+      double start_force[3], dv[3];
       PairForce(start_position_, t.i, t.j, start_force);
-      for (int k = 0; k < 3; ++k) {
-        const double dv = (0.5 * dt_ - t.start_kick) * start_force[k];
-        state.velocity(t.i, k) += dv;
-        state.velocity(t.j, k) -= dv;
-      }
+      for (int k = 0; k < 3; ++k) dv[k] = (0.5 * dt_ - t.start_kick) * start_force[k];
+      OppositeKicks(state.velocity, t.i, t.j, dv);
       continue;
     }
-    double end_force[3];
+    double end_force[3], dv[3];
     PairForce(state.position, t.i, t.j, end_force);
     const double after = dt_ - t.time;
-    for (int k = 0; k < 3; ++k) {
-      const double dv = 0.5 * (after - dt_) * end_force[k];
-      state.velocity(t.i, k) += dv;
-      state.velocity(t.j, k) -= dv;
-    }
+    for (int k = 0; k < 3; ++k) dv[k] = 0.5 * (after - dt_) * end_force[k];
+    OppositeKicks(state.velocity, t.i, t.j, dv);
   }
 }
 
-bool ContactTimeDrift::PreCorrect(ParticleState& state, const Event& e, double dt) {
+bool ContactTimeDrift::PreCorrect(ParticleState& state, const Event& e) {
+  const double dt = dt_;
   auto& v = state.velocity;
   double force[3], dr[3], dv[3];
   PairForce(start_position_, e.i, e.j, force);
-  for (int k = 0; k < 3; ++k) {
-    const double d = start_position_(e.i, k) - start_position_(e.j, k);
-    dr[k] = d - box_.length * std::nearbyint(d / box_.length);
-    dv[k] = v(e.i, k) - v(e.j, k);
-  }
+  Separation(start_position_, e.i, e.j, dr);
+  for (int k = 0; k < 3; ++k) dv[k] = v(e.i, k) - v(e.j, k);
   const double c = dr[0] * dr[0] + dr[1] * dr[1] + dr[2] * dr[2] - diameter_ * diameter_;
   if (c <= 0.0) return false;  // touching at the start: nothing to split
   // The drift velocity with the pair force for tau/2 instead of dt/2 depends on tau, the
@@ -159,23 +162,24 @@ bool ContactTimeDrift::PreCorrect(ParticleState& state, const Event& e, double d
     tau = next;
   }
   if (!converged) return false;
-  for (int k = 0; k < 3; ++k) {
-    const double kick = 0.5 * (tau - dt) * force[k];
-    v(e.i, k) += kick;
-    v(e.j, k) -= kick;
-  }
-  for (int p : {e.i, e.j}) {
-    if (v.row(p).square().sum() > bound_ * bound_) beyond_bound_ = true;
-  }
+  double kick[3];
+  for (int k = 0; k < 3; ++k) kick[k] = 0.5 * (tau - dt) * force[k];
+  OppositeKicks(v, e.i, e.j, kick);
   touches_.push_back({e.i, e.j, tau, {}, true, 0.5 * tau});
-  // The velocities changed: every contact of the two is predicted again, this one included.
-  for (int p : {e.i, e.j}) {
+  VelocitiesChanged(state, e.i, e.j);  // this pair's contact included
+  return true;
+}
+
+void ContactTimeDrift::VelocitiesChanged(const ParticleState& state, int i, int j) {
+  for (int p : {i, j}) {
     ++count_[p];
+    if (state.velocity.row(p).square().sum() > bound_ * bound_) beyond_bound_ = true;
+  }
+  for (int p : {i, j}) {
     for (int k = partner_start_[p]; k < partner_start_[p + 1]; ++k) {
-      Predict(state, p, partners_[k], dt);
+      Predict(state, p, partners_[k]);
     }
   }
-  return true;
 }
 
 int64_t ContactTimeDrift::Drift(ParticleState& state, double dt, const CollisionOperator& collision,
@@ -186,10 +190,8 @@ int64_t ContactTimeDrift::Drift(ParticleState& state, double dt, const Collision
   touches_.clear();
   if (pair_kick_ != 0.0) start_position_ = state.position;
   auto& v = state.velocity;
-  const double max_speed = std::sqrt(v.square().rowwise().sum().maxCoeff());
-  const double bound = kSpeedMargin * max_speed;
-  bound_ = bound;
-  const double range = diameter_ + 2.0 * bound * dt;
+  bound_ = kSpeedMargin * std::sqrt(v.square().rowwise().sum().maxCoeff());
+  const double range = diameter_ + 2.0 * bound_ * dt;
   // Contacts are found by the nearest image of each pair: a sphere must not reach two images.
   if (range > 0.5 * box_.length) {
     throw Error(
@@ -200,19 +202,16 @@ int64_t ContactTimeDrift::Drift(ParticleState& state, double dt, const Collision
   std::fill(local_time_.begin(), local_time_.end(), 0.0);
   std::fill(count_.begin(), count_.end(), 0);
   heap_.clear();
-  for (const auto& [i, j] : pairs_) Predict(state, i, j, dt);
-
-  int64_t collisions = 0;
   beyond_bound_ = false;
   capped_ = false;
+  for (const auto& [i, j] : pairs_) Predict(state, i, j);
+
+  int64_t collisions = 0;
   while (!heap_.empty()) {
     std::pop_heap(heap_.begin(), heap_.end(), Later);
     const Event e = heap_.back();
     heap_.pop_back();
-    if (e.count_i != count_[e.i] || e.count_j != count_[e.j]) {
-      ++stale_events_;  // a partner collided since the prediction
-      continue;
-    }
+    if (e.count_i != count_[e.i] || e.count_j != count_[e.j]) continue;  // velocities changed
     Touch* touch = nullptr;
     if (count_[e.i] > 0 && count_[e.j] > 0) {  // a touch changed the counts of both
       for (Touch& t : touches_) {
@@ -223,7 +222,7 @@ int64_t ContactTimeDrift::Drift(ParticleState& state, double dt, const Collision
     // the drift velocity of the split step (its own force for tau/2 before the drift, not dt/2)
     // and predict the contact again with it.
     if (pair_kick_ != 0.0 && touch == nullptr && count_[e.i] == 0 && count_[e.j] == 0 &&
-        PreCorrect(state, e, dt)) {
+        PreCorrect(state, e)) {
       continue;
     }
     for (int p : {e.i, e.j}) {
@@ -231,10 +230,7 @@ int64_t ContactTimeDrift::Drift(ParticleState& state, double dt, const Collision
       local_time_[p] = e.time;
     }
     double dr[3];
-    for (int k = 0; k < 3; ++k) {
-      double d = state.position(e.i, k) - state.position(e.j, k);
-      dr[k] = d - box_.length * std::nearbyint(d / box_.length);
-    }
+    Separation(state.position, e.i, e.j, dr);
     const double distance = std::sqrt(dr[0] * dr[0] + dr[1] * dr[1] + dr[2] * dr[2]);
     const double inv = distance > 0.0 ? 1.0 / distance : 0.0;
     contact_[0] = {e.i, e.j, dr[0] * inv, dr[1] * inv, dr[2] * inv, distance};
@@ -249,37 +245,26 @@ int64_t ContactTimeDrift::Drift(ParticleState& state, double dt, const Collision
       }
       touch->time = e.time;
       touch->pending = false;
-      double start_force[3];
+      double start_force[3], dv[3];
       PairForce(start_position_, e.i, e.j, start_force);
       PairForce(state.position, e.i, e.j, touch->contact_force);
       for (int k = 0; k < 3; ++k) {
-        const double dv = 0.5 * e.time * (start_force[k] + touch->contact_force[k]) -
-                          touch->start_kick * start_force[k];
-        v(e.i, k) += dv;
-        v(e.j, k) -= dv;
+        dv[k] = 0.5 * e.time * (start_force[k] + touch->contact_force[k]) -
+                touch->start_kick * start_force[k];
       }
+      OppositeKicks(v, e.i, e.j, dv);
     }
     const bool collided = collision.Resolve(contact_, state) > 0;
     if (first_touch) {
       // The first half of the pair kick after the contact, before the pair drifts on.
-      for (int k = 0; k < 3; ++k) {
-        const double dv = 0.5 * (dt - e.time) * touch->contact_force[k];
-        v(e.i, k) += dv;
-        v(e.j, k) -= dv;
-      }
+      double dv[3];
+      for (int k = 0; k < 3; ++k) dv[k] = 0.5 * (dt - e.time) * touch->contact_force[k];
+      OppositeKicks(v, e.i, e.j, dv);
     }
     if (!collided && !first_touch) continue;  // rounding: no longer approaching
     if (collided) ++collisions;
     // Velocities changed (by the collision or the kick): later contacts are predicted anew.
-    for (int p : {e.i, e.j}) {
-      ++count_[p];
-      if (v.row(p).square().sum() > bound * bound) beyond_bound_ = true;
-    }
-    for (int p : {e.i, e.j}) {
-      for (int k = partner_start_[p]; k < partner_start_[p + 1]; ++k) {
-        Predict(state, p, partners_[k], dt);
-      }
-    }
+    VelocitiesChanged(state, e.i, e.j);
   }
   heap_.clear();
 

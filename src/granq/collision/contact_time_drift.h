@@ -62,14 +62,12 @@ class ContactTimeDrift {
   double last_overlap() const { return last_overlap_; }
   // Collisions found only at the end of a drift, as overlaps (the candidate list was incomplete).
   int64_t late_contacts() const { return late_contacts_; }
-  // Events popped from the queue that were no longer valid (for tests and benchmarks).
-  int64_t stale_events() const { return stale_events_; }
 
  private:
   struct Event {
     double time;
     int i, j;                  // i < j
-    int64_t count_i, count_j;  // collision counts of i and j when predicted
+    int64_t count_i, count_j;  // velocity-change counts of i and j when predicted
   };
   // Min-heap order: earliest first, ties by (i, j), so the order never depends on the heap.
   static bool Later(const Event& a, const Event& b) {
@@ -80,7 +78,11 @@ class ContactTimeDrift {
 
   void BuildCandidates(const Eigen::ArrayX3d& position, double range);
   // Predicts the next contact of i and j (if before the drift ends) from their current positions.
-  void Predict(const ParticleState& state, int i, int j, double drift_end);
+  void Predict(const ParticleState& state, int i, int j);
+  // After i's and j's velocities changed: counts it and predicts their contacts anew.
+  void VelocitiesChanged(const ParticleState& state, int i, int j);
+  double NearestImage(double d) const;  // of a difference within the reach of a drift
+  void Separation(const Eigen::ArrayX3d& position, int i, int j, double* dr) const;
   void AdvanceTo(ParticleState& state, int i, double time) const;
   int64_t CheckOverlaps(ParticleState& state, const CollisionOperator& collision, bool resolve);
 
@@ -88,7 +90,7 @@ class ContactTimeDrift {
   void PairForce(const Eigen::ArrayX3d& position, int i, int j, double* force) const;
   // Gives a fresh pair about to touch the drift velocity of the step split at its contact;
   // false (nothing changed) when that motion would not touch within the drift.
-  bool PreCorrect(ParticleState& state, const Event& e, double dt);
+  bool PreCorrect(ParticleState& state, const Event& e);
 
   struct Touch {
     int i, j;
@@ -100,7 +102,7 @@ class ContactTimeDrift {
 
   PeriodicBox box_;
   double diameter_;
-  double dt_ = 0.0;
+  double dt_ = 0.0;  // of the current drift
   double pair_kick_ = 0.0;
   std::vector<Touch> touches_;
   Eigen::ArrayX3d start_position_;  // at the start of the drift, for F_0
@@ -111,7 +113,7 @@ class ContactTimeDrift {
   std::vector<std::pair<int, int>> pairs_;  // i < j, in the grid's (deterministic) order
   std::vector<int> partner_start_, partners_, fill_;
   std::vector<double> local_time_;  // time within the drift each sphere's position is at
-  std::vector<int64_t> count_;      // collisions of each sphere in this drift
+  std::vector<int64_t> count_;      // velocity changes of each sphere in this drift
   std::vector<Event> heap_;
   std::vector<Contact> contact_;  // one at a time, for the operator
   double bound_ = 0.0;            // speed the candidates cover in this drift
@@ -119,7 +121,6 @@ class ContactTimeDrift {
   bool capped_ = false;           // a sphere reached kMaxEventsPerSphere
   double last_overlap_ = 0.0;
   int64_t late_contacts_ = 0;
-  int64_t stale_events_ = 0;
 };
 
 }  // namespace granq

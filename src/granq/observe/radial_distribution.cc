@@ -58,6 +58,15 @@ struct Range {
   int begin, end;
 };
 
+// Whether the loop of a sample should skip its remaining iterations: once one thread has seen
+// the stop request, the others stop without asking the token again.
+inline bool Stopping(const StopToken& stop, std::atomic<bool>& stopped) {
+  if (stopped.load(std::memory_order_relaxed)) return true;
+  if (!stop.requested()) return false;
+  stopped.store(true, std::memory_order_relaxed);
+  return true;
+}
+
 // Bins the pairs of (xa, ya, za) with the coordinates of `ranges`: minimum image, vectorised
 // over a block, then the increments. The same IEEE operations at every instruction set (no FMA
 // in the engine): the same bins as the scalar loop of the definition.
@@ -215,11 +224,7 @@ bool RadialDistribution::CountAllPairs(const Eigen::ArrayX3d& position, int num_
         scratch_.data() + static_cast<size_t>(omp_get_thread_num()) * (bins_ + kSpareBins);
 #pragma omp for schedule(dynamic, 16)
     for (int i = 0; i < n; ++i) {
-      if (stopped.load(std::memory_order_relaxed)) continue;
-      if (stop.requested()) {
-        stopped.store(true, std::memory_order_relaxed);
-        continue;
-      }
+      if (Stopping(stop, stopped)) continue;
       const Range pairs{i + 1, n};
       BinPairs(k, k.x[i], k.y[i], k.z[i], &pairs, 1, hist, isa);
     }
@@ -270,11 +275,7 @@ bool RadialDistribution::CountCellPairs(int num_threads, const StopToken& stop) 
     // One row (cy, cz) of cells per iteration.
 #pragma omp for schedule(dynamic, 1)
     for (int row = 0; row < m * m; ++row) {
-      if (stopped.load(std::memory_order_relaxed)) continue;
-      if (stop.requested()) {
-        stopped.store(true, std::memory_order_relaxed);
-        continue;
-      }
+      if (Stopping(stop, stopped)) continue;
       const int cy = row % m, cz = row / m;
       for (int cx = 0; cx < m; ++cx) {
         const int cell = row * m + cx;
