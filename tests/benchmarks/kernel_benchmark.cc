@@ -7,20 +7,31 @@
 //   BM_FieldFfts      the three -ik multiplies and c2r transforms of the field
 //   BM_Interpolate    back-interpolation of the field to the particles
 //   BM_Forces         the whole ComputeForces, for reference
+//   BM_EwaldReciprocal  the Ewald reciprocal sums alone, per k-vector and particle
+//   BM_MeshFftBackends  the own FFTs at each instruction set against FFTW, per mesh point
 //   BM_Contacts       overlap detection (ContactDetector::Find) at packing fraction 0.1 and 0.3
 //   BM_RadialDistribution  one g(r) sample with the default r_max (L/2 up to N = 20000, else
 //                     4 mean spacings; granq/model/defaults.h), to be read against BM_Forces
 // Each phase runs on the state left by the previous ones (set up once before timing).
+// GRANQ_BENCH_KERNELS=portable runs the kernels of a CPU without AVX-512 (Kernels::kPortable:
+// the AVX2 variants where this CPU has AVX2), to compare the two kinds on one machine.
 #include <benchmark/benchmark.h>
 
 #include <cmath>
+#include <cstdlib>
 #include <map>
 #include <memory>
 #include <numbers>
+#include <string_view>
 #include <utility>
+#include <vector>
 
 #include "granq/collision/contact_detector.h"
+#include "granq/coulomb/ewald_coulomb.h"
 #include "granq/coulomb/ewald_real_space.h"
+#include "granq/coulomb/fftw_mesh_fft.h"
+#include "granq/coulomb/fftw_plan.h"
+#include "granq/coulomb/own_mesh_fft.h"
 #include "granq/coulomb/pppm_coulomb.h"
 #include "granq/initial_state.h"
 #include "granq/observe/radial_distribution.h"
@@ -44,6 +55,12 @@ struct PppmPhaseAccess {
 namespace {
 
 constexpr double kDensityPackingFraction = 0.1 * std::numbers::pi / 6.0;
+
+Kernels BenchKernels() {
+  const char* value = std::getenv("GRANQ_BENCH_KERNELS");
+  return value != nullptr && std::string_view(value) == "portable" ? Kernels::kPortable
+                                                                   : Kernels::kAuto;
+}
 
 struct Gas {
   PeriodicBox box;
@@ -75,7 +92,7 @@ struct Setup {
       : gas(GasOf(static_cast<int>(state.range(0)), kDensityPackingFraction)),
         pppm(gas.box, Eigen::ArrayXd::Ones(gas.position.rows()),
              std::pow(10.0, -static_cast<double>(state.range(2))), 1.0,
-             static_cast<int>(state.range(1))) {
+             static_cast<int>(state.range(1)), BenchKernels()) {
     pppm.ComputeForces(gas.position, force);
   }
   void Report(benchmark::State& state) const {
@@ -152,7 +169,8 @@ void BM_ErfcSum(benchmark::State& state) {
   const Gas& gas = GasOf(static_cast<int>(state.range(0)), kDensityPackingFraction);
   const Eigen::Index n = gas.position.rows();
   const double cutoff = state.range(2) / 10.0 * std::cbrt(gas.box.Volume() / n);
-  EwaldRealSpace real(gas.box, n, 3.2 / cutoff, cutoff, static_cast<int>(state.range(1)));
+  EwaldRealSpace real(gas.box, n, 3.2 / cutoff, cutoff, static_cast<int>(state.range(1)),
+                      RealSpaceKernel(BenchKernels()));
   const Eigen::ArrayXd charge = Eigen::ArrayXd::Ones(n);
   Eigen::ArrayX3d force = Eigen::ArrayX3d::Zero(n, 3);
   for (auto _ : state) benchmark::DoNotOptimize(real.AddForces(gas.position, charge, force));
@@ -175,7 +193,7 @@ void BM_MeshFfts(benchmark::State& state) {
   const int mesh = static_cast<int>(state.range(0));
   PppmCoulomb pppm(gas.box, Eigen::ArrayXd::Ones(gas.position.rows()),
                    PppmParameters{.alpha = 0.5, .cutoff = 6.0, .mesh = mesh, .order = 5},
-                   static_cast<int>(state.range(1)));
+                   static_cast<int>(state.range(1)), BenchKernels());
   Eigen::ArrayX3d force;
   pppm.ComputeForces(gas.position, force);
   for (auto _ : state) {
@@ -195,13 +213,92 @@ BENCHMARK(BM_MeshFfts)
     ->Unit(benchmark::kMillisecond)
     ->UseRealTime();
 
+// The Ewald reciprocal sums alone (r_c = 1 mean spacing, so the real space is negligible) at
+// N = 8000 and |n| <= n_max (second argument): the cost per half-space k-vector and particle of
+// the Ewald tuner's model (ewald_coulomb.cc).
+void BM_EwaldReciprocal(benchmark::State& state) {
+  const Gas& gas = GasOf(8000, kDensityPackingFraction);
+  const Eigen::Index n = gas.position.rows();
+  const int n_max = static_cast<int>(state.range(0));
+  const double spacing = std::cbrt(gas.box.Volume() / n);
+  EwaldCoulomb ewald(gas.box, Eigen::ArrayXd::Ones(n),
+                     EwaldParameters{.alpha = 3.0 / spacing, .cutoff = spacing, .n_max = n_max}, 1,
+                     BenchKernels());
+  Eigen::ArrayX3d force;
+  for (auto _ : state) benchmark::DoNotOptimize(ewald.ComputeForces(gas.position, force));
+  // Half-space k-vectors with 0 < |n| <= n_max.
+  int vectors = 0;
+  for (int a = -n_max; a <= n_max; ++a) {
+    for (int b = -n_max; b <= n_max; ++b) {
+      for (int c = -n_max; c <= n_max; ++c) {
+        const int n2 = a * a + b * b + c * c;
+        if (n2 > 0 && n2 <= n_max * n_max) ++vectors;
+      }
+    }
+  }
+  state.counters["ns/(k particle)"] = benchmark::Counter(
+      0.5 * vectors * static_cast<double>(n),
+      benchmark::Counter::kIsIterationInvariantRate | benchmark::Counter::kInvert);
+}
+BENCHMARK(BM_EwaldReciprocal)
+    ->Arg(4)
+    ->Arg(8)
+    ->ArgName("nmax")
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime();
+
+// The mesh FFT backends on the same mesh (one forward and three backward transforms, with
+// random influence values and wavevectors): backend 0 = FFTW (FFTW_ESTIMATE plans, its own
+// codelets for this CPU), 1 = the own transforms compiled for AVX2, 2 = for AVX-512 (skipped on
+// CPUs without), 3 = for baseline x86-64. Behind the fixed rule of MakeMeshFft (mesh_fft.h).
+void BM_MeshFftBackends(benchmark::State& state) {
+  const int mesh = static_cast<int>(state.range(0)), backend = static_cast<int>(state.range(1));
+  const int threads = static_cast<int>(state.range(2));
+  if (backend == 2 && CpuIsaLevel() != IsaLevel::kV4) {
+    state.SkipWithError("no AVX-512");
+    return;
+  }
+  const MeshLayout layout = MeshLayout::Of(mesh);
+  fftw::RealBuffer charge(layout.real_size()), field(layout.real_size());
+  for (std::size_t i = 0; i < layout.real_size(); ++i) charge.data()[i] = std::sin(0.1 * i);
+  std::unique_ptr<MeshFft> fft;
+  if (backend == 0) {
+    fft = std::make_unique<FftwMeshFft>(layout, charge.data(), threads);
+  } else {
+    const IsaLevel isa = backend == 1   ? IsaLevel::kV3
+                         : backend == 2 ? IsaLevel::kV4
+                                        : IsaLevel::kBaseline;
+    fft = std::make_unique<OwnMeshFft>(layout, threads, isa);
+  }
+  const std::size_t modes = static_cast<std::size_t>(mesh) * layout.columns();
+  std::vector<double> g(modes, 1e-3), weight(layout.columns(), 2.0);
+  std::vector<double> k_x(mesh), k_column(layout.columns());
+  for (int i = 0; i < mesh; ++i) k_x[i] = 0.01 * i;
+  for (int c = 0; c < layout.columns(); ++c) k_column[c] = 0.02 * (c % mesh);
+  for (auto _ : state) {
+    benchmark::DoNotOptimize(fft->Forward(charge.data(), g.data(), weight.data(), false));
+    fft->Backward(k_x.data(), nullptr, field.data(), false);
+    fft->Backward(nullptr, k_column.data(), field.data(), false);
+    fft->Backward(nullptr, k_column.data(), field.data(), false);
+  }
+  state.counters["ns/point"] =
+      benchmark::Counter(std::pow(mesh, 3.0), benchmark::Counter::kIsIterationInvariantRate |
+                                                  benchmark::Counter::kInvert);
+}
+BENCHMARK(BM_MeshFftBackends)
+    ->ArgsProduct({{32, 54, 64, 98, 128, 200}, {0, 1, 2, 3}, {1, 2}})
+    ->ArgNames({"M", "backend", "threads"})
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime();
+
 // Charge assignment plus force interpolation with fixed parameters (second argument the order
 // p, third the mesh M): their cost against p and the mesh, for tuning.
 void BM_SpreadInterpolate(benchmark::State& state) {
   const Gas& gas = GasOf(static_cast<int>(state.range(0)), kDensityPackingFraction);
   const int order = static_cast<int>(state.range(1)), mesh = static_cast<int>(state.range(2));
   PppmCoulomb pppm(gas.box, Eigen::ArrayXd::Ones(gas.position.rows()),
-                   PppmParameters{.alpha = 0.5, .cutoff = 6.0, .mesh = mesh, .order = order}, 1);
+                   PppmParameters{.alpha = 0.5, .cutoff = 6.0, .mesh = mesh, .order = order}, 1,
+                   BenchKernels());
   Eigen::ArrayX3d force;
   pppm.ComputeForces(gas.position, force);
   for (auto _ : state) {

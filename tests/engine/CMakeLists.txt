@@ -10,6 +10,7 @@ add_executable(engine_test
   interrupt_test.cc
   kinetics_test.cc
   no_service_deps_test.cc
+  pppm_kernels_test.cc
   pppm_test.cc
   radial_distribution_test.cc
   simulation_test.cc

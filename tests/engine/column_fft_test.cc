@@ -1,4 +1,6 @@
-// ColumnFft against the O(n^2) DFT (long double) for every radix and mixed lengths, both signs.
+// ColumnFft against the O(n^2) DFT (long double) for every radix and mixed lengths, both signs;
+// RowFft against FFTW; both compiled for each instruction set the CPU runs (vectors of 8, 4 or 2
+// doubles) giving the same bits.
 #include "granq/coulomb/column_fft.h"
 
 #include <gtest/gtest.h>
@@ -109,6 +111,93 @@ TEST(RowFft, MatchesFftwRealTransforms) {
         worst = std::max(worst, std::abs(back[l * real_row + z] - row[z]));
     }
     EXPECT_LT(worst, 1e-13 * m * m) << "backward, m " << m;
+  }
+}
+
+// The levels this CPU can run, best first.
+std::vector<IsaLevel> RunnableLevels() {
+  std::vector<IsaLevel> levels;
+  for (IsaLevel level : {IsaLevel::kV4, IsaLevel::kV3, IsaLevel::kBaseline}) {
+    if (level <= CpuIsaLevel()) levels.push_back(level);
+  }
+  return levels;
+}
+
+// Every transform (plain, with the -i k input scalings, with the influence function and its
+// energy) and the real rows, at every level: the same bits as at the baseline.
+TEST(ColumnFft, SameBitsAtEveryInstructionSet) {
+  constexpr int kColumns = fft::ColumnFft::kColumns;
+  Random rng(13, RandomPurpose::kPlacement);
+  for (int n : {1, 2, 3, 6, 7, 20, 35, 49, 98, 120}) {
+    const std::ptrdiff_t stride = kColumns + 1;
+    std::vector<std::array<double, 2>> input(n * stride);
+    for (auto& c : input) c = {rng.Uniform() - 0.5, rng.Uniform() - 0.5};
+    std::vector<double> k_element(n), k_column(kColumns), g(n * kColumns), weight(kColumns);
+    for (double& v : k_element) v = rng.Uniform() - 0.5;
+    for (double& v : k_column) v = rng.Uniform() - 0.5;
+    for (double& v : g) v = rng.Uniform();
+    for (double& v : weight) v = 1.0 + rng.Uniform();
+    // Per level: the four outputs, and the energy.
+    std::vector<std::vector<std::array<double, 2>>> results;
+    std::vector<double> energies;
+    for (const IsaLevel level : RunnableLevels()) {
+      const fft::ColumnFft plan(n, -1, level);
+      std::vector<double> work(plan.work_doubles());
+      std::vector<std::array<double, 2>> out = input, plain = input;
+      auto* plain_data = reinterpret_cast<fftw_complex*>(plain.data());
+      plan.Execute(plain_data, stride, work.data());
+      out.insert(out.end(), plain.begin(), plain.end());
+      std::vector<std::array<double, 2>> derivative(n * stride);
+      plan.ExecuteDerivative(reinterpret_cast<const fftw_complex*>(input.data()),
+                             reinterpret_cast<fftw_complex*>(derivative.data()), stride,
+                             k_element.data(), nullptr, work.data());
+      out.insert(out.end(), derivative.begin(), derivative.end());
+      plan.ExecuteDerivative(reinterpret_cast<const fftw_complex*>(input.data()),
+                             reinterpret_cast<fftw_complex*>(derivative.data()), stride, nullptr,
+                             k_column.data(), work.data());
+      out.insert(out.end(), derivative.begin(), derivative.end());
+      std::vector<std::array<double, 2>> influence = input;
+      energies.push_back(plan.ExecuteInfluence(reinterpret_cast<fftw_complex*>(influence.data()),
+                                               stride, g.data(), kColumns, weight.data(),
+                                               work.data()));
+      out.insert(out.end(), influence.begin(), influence.end());
+      results.push_back(out);
+    }
+    for (std::size_t l = 1; l < results.size(); ++l) {
+      EXPECT_TRUE(results[l] == results[0]) << "n " << n << ", level " << l;
+      EXPECT_EQ(energies[l], energies[0]) << "n " << n << ", level " << l;
+    }
+  }
+  for (int m : {2, 6, 14, 40, 98, 120}) {
+    constexpr int kRows = fft::ColumnFft::kColumns;
+    const int mz = m / 2 + 1, complex_row = (mz + 7) / 8 * 8, real_row = m + 8;
+    std::vector<double> real(kRows * real_row);
+    for (double& v : real) v = rng.Uniform() - 0.5;
+    std::vector<std::vector<double>> backs;
+    std::vector<std::vector<std::array<double, 2>>> spectra;
+    for (const IsaLevel level : RunnableLevels()) {
+      const fft::RowFft plan(m, level);
+      std::vector<double> work(plan.work_doubles()), back(kRows * real_row, 0.0);
+      std::vector<std::array<double, 2>> spectrum(kRows * complex_row);
+      plan.Forward(real.data(), real_row, reinterpret_cast<fftw_complex*>(spectrum.data()),
+                   complex_row, work.data());
+      plan.Backward(reinterpret_cast<const fftw_complex*>(spectrum.data()), complex_row,
+                    back.data(), real_row, work.data());
+      // Only the m reals and m / 2 + 1 modes of each row are results.
+      std::vector<double> b;
+      std::vector<std::array<double, 2>> sp;
+      for (int l = 0; l < kRows; ++l) {
+        b.insert(b.end(), back.begin() + l * real_row, back.begin() + l * real_row + m);
+        sp.insert(sp.end(), spectrum.begin() + l * complex_row,
+                  spectrum.begin() + l * complex_row + mz);
+      }
+      backs.push_back(b);
+      spectra.push_back(sp);
+    }
+    for (std::size_t l = 1; l < backs.size(); ++l) {
+      EXPECT_TRUE(spectra[l] == spectra[0]) << "forward, m " << m << ", level " << l;
+      EXPECT_TRUE(backs[l] == backs[0]) << "backward, m " << m << ", level " << l;
+    }
   }
 }
 

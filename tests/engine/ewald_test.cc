@@ -203,31 +203,46 @@ TEST(EwaldRealSpace, AllPairsKernelsAgreeAndAreThreadCountIndependent) {
   }
 }
 
-// The cell path's AVX-512 loops (compress and expand, four pair blocks at a time) against its
+// The cell path's AVX-512 loops (compress and expand, four pair blocks at a time) and its AVX2
+// loops (left packing by a permutation table, the pair function on 4-lane vectors) against its
 // baseline x86-64 loops: the same pairs in the same order with the same arithmetic, so the same
-// bits, for cells of r_c, r_c / 2 and r_c / 3 and for a cluster too dense for a cell's list.
+// bits, for cells of r_c, r_c / 2 and r_c / 3 and for a cluster too dense for a cell's list (the
+// direct path); and the all-pairs case (one cell) on the AVX2 and baseline loops.
 TEST(EwaldRealSpace, CellKernelsGiveTheSameBitsOnEveryInstructionSet) {
   struct Case {
     int uniform, clustered;
     double length, cutoff;
+    bool all_pairs;
   };
-  for (const Case& c : {Case{8000, 0, 43.1, 4.9}, Case{6000, 0, 30.0, 6.0},
-                        Case{5400, 0, 30.0, 9.0}, Case{1500, 5000, 40.0, 6.0}}) {
+  for (const Case& c : {Case{8000, 0, 43.1, 4.9, false}, Case{6000, 0, 30.0, 6.0, false},
+                        Case{5400, 0, 30.0, 9.0, false}, Case{1500, 5000, 40.0, 6.0, false},
+                        Case{700, 0, 20.0, 10.0, true}}) {
     const int n = c.uniform + c.clustered;
     const Eigen::ArrayX3d r = testing::PositionsWithCluster(c.uniform, c.clustered, c.length, 11);
     Eigen::ArrayXd q(n);
     for (int i = 0; i < n; ++i) q[i] = i % 4 == 0 ? -1.0 : 0.7;
     const PeriodicBox box{c.length};
     using Kernel = EwaldRealSpace::AllPairsKernel;
-    EwaldRealSpace best(box, n, 3.0 / c.cutoff, c.cutoff, 2);
-    EwaldRealSpace portable(box, n, 3.0 / c.cutoff, c.cutoff, 2, Kernel::kPortable);
-    ASSERT_GT(best.cells_per_side(), 1);
-    Eigen::ArrayX3d f_best = Eigen::ArrayX3d::Zero(n, 3), f_portable = Eigen::ArrayX3d::Zero(n, 3);
-    const double e_best = best.AddForces(r, q, f_best);
+    const double alpha = 3.0 / c.cutoff;
+    EwaldRealSpace portable(box, n, alpha, c.cutoff, 2, Kernel::kPortable);
+    Eigen::ArrayX3d f_portable = Eigen::ArrayX3d::Zero(n, 3);
     const double e_portable = portable.AddForces(r, q, f_portable);
-    EXPECT_EQ(e_best, e_portable) << "reach " << best.reach();
-    EXPECT_TRUE((f_best == f_portable).all()) << "reach " << best.reach() << ": max difference "
-                                              << (f_best - f_portable).abs().maxCoeff();
+    const bool all_pairs = portable.cells_per_side() == 1;
+    ASSERT_EQ(all_pairs, c.all_pairs) << "L " << c.length << ", r_c " << c.cutoff;
+    // The best loops (AVX-512 where the CPU has it; not for all pairs, which has its own
+    // AVX-512 kernel), and the best below AVX-512 (AVX2).
+    std::vector<Kernel> kernels{Kernel::kNoAvx512};
+    if (!all_pairs) kernels.push_back(Kernel::kAuto);
+    for (const Kernel kernel : kernels) {
+      EwaldRealSpace real(box, n, alpha, c.cutoff, 2, kernel);
+      Eigen::ArrayX3d f = Eigen::ArrayX3d::Zero(n, 3);
+      const double e = real.AddForces(r, q, f);
+      const char* name = kernel == Kernel::kAuto ? "best" : "no AVX-512";
+      EXPECT_EQ(e, e_portable) << name << ", reach " << real.reach();
+      EXPECT_TRUE((f == f_portable).all())
+          << name << ", reach " << real.reach() << ": max difference "
+          << (f - f_portable).abs().maxCoeff();
+    }
   }
 }
 

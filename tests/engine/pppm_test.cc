@@ -164,17 +164,37 @@ TEST(Pppm, EqualChargeGasAtNumberDensity01MeetsAbsoluteAccuracy) {
   const ChargedSystem s = testing::BenchmarkGas(8000, 1);
   const EwaldReference ref = ConvergedEwald(s);
   const double n = static_cast<double>(s.size());
-  for (double accuracy : {1e-4, 1e-5}) {
-    PppmCoulomb pppm(s.box, s.charge, accuracy, 1.0, 2);
-    Eigen::ArrayX3d force;
-    pppm.ComputeForces(s.position, force);
-    const double error = std::sqrt((force - ref.force).square().sum() / n);
-    const auto p = pppm.Parameters();
-    std::printf("n = 0.1, N = 8000: requested %g measured %.3g (ratio %.2f); M %d p %d rc %.3f\n",
-                accuracy, error, error / accuracy, p.mesh, p.assignment_order, p.real_cutoff);
-    EXPECT_LE(error, accuracy);
-    EXPECT_GE(error, accuracy / 30);
+  // Tuned for this CPU's kernels, and for those of a CPU without AVX-512 (another cost model).
+  for (const Kernels kernels : {Kernels::kAuto, Kernels::kPortable}) {
+    for (double accuracy : {1e-4, 1e-5}) {
+      PppmCoulomb pppm(s.box, s.charge, accuracy, 1.0, 2, kernels);
+      Eigen::ArrayX3d force;
+      pppm.ComputeForces(s.position, force);
+      const double error = std::sqrt((force - ref.force).square().sum() / n);
+      const auto p = pppm.Parameters();
+      std::printf(
+          "n = 0.1, N = 8000, %s kernels: requested %g measured %.3g (ratio %.2f); M %d p %d rc "
+          "%.3f\n",
+          kernels == Kernels::kAuto ? "auto" : "portable", accuracy, error, error / accuracy,
+          p.mesh, p.assignment_order, p.real_cutoff);
+      EXPECT_LE(error, accuracy);
+      EXPECT_GE(error, accuracy / 30);
+    }
   }
+}
+
+// The tuner's cost model follows the instruction set of the kernels: without AVX-512 the real
+// space costs relatively more than the mesh (pppm_tuning.cc), so at N = 64000 (number density
+// 0.1, 1e-4) it takes a shorter cutoff and a finer mesh, never the reverse.
+TEST(Pppm, TunerCostModelFollowsTheInstructionSet) {
+  const double length = std::cbrt(64000 / 0.1);
+  const PppmParameters avx512 = TunePppm(64000.0, 64000, length, 1e-4, IsaLevel::kV4);
+  const PppmParameters avx2 = TunePppm(64000.0, 64000, length, 1e-4, IsaLevel::kV3);
+  std::printf("N = 64000, 1e-4: AVX-512 model rc %.3f M %d p %d, AVX2 model rc %.3f M %d p %d\n",
+              avx512.cutoff, avx512.mesh, avx512.order, avx2.cutoff, avx2.mesh, avx2.order);
+  EXPECT_LT(avx2.cutoff, avx512.cutoff);
+  EXPECT_GE(avx2.mesh, avx512.mesh);
+  EXPECT_EQ(TunePppm(64000.0, 64000, length, 1e-4, IsaLevel::kBaseline).cutoff, avx2.cutoff);
 }
 
 TEST(Pppm, BitIdenticalForAnyThreadCount) {

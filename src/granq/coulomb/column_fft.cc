@@ -1,19 +1,76 @@
 #include "granq/coulomb/column_fft.h"
 
 #include <cmath>
+#include <cstddef>
 #include <numbers>
 #include <utility>
 
+#include "granq/coulomb/simd_vector.h"
 #include "granq/error.h"
+
+// The vector helpers below are always inlined into code of their own level, so the ABI of
+// passing vectors wider than the baseline's registers never applies.
+#pragma GCC diagnostic ignored "-Wpsabi"
 
 namespace granq::fft {
 namespace {
 
-// Eight doubles: one per column (lane); in memory (array data and work) without alignment
-// requirement beyond that of double.
-typedef double Lanes __attribute__((vector_size(8 * sizeof(double))));
-typedef double LanesU __attribute__((vector_size(8 * sizeof(double)), aligned(8)));
-typedef long long Mask __attribute__((vector_size(8 * sizeof(long long))));
+// W doubles of adjacent columns (lanes) in one register of the level (simd_vector.h). The
+// kColumns = 8 columns of a transform are 8 / W groups, transformed one after another with the
+// same lane-wise operations: the same bits at every width.
+using simd::Load;
+using simd::Store;
+using simd::Vec;
+constexpr int kColumns = ColumnFft::kColumns;
+
+// Lanes 0, 2, 4, ... (Even) or 1, 3, 5, ... (Odd) of the concatenation a|b: the real and the
+// imaginary parts of W interleaved complex numbers.
+template <int W, std::size_t... I>
+[[gnu::always_inline]] inline Vec<W> EvenLanes(Vec<W> a, Vec<W> b, std::index_sequence<I...>) {
+  return __builtin_shufflevector(a, b, (2 * I)...);
+}
+template <int W, std::size_t... I>
+[[gnu::always_inline]] inline Vec<W> OddLanes(Vec<W> a, Vec<W> b, std::index_sequence<I...>) {
+  return __builtin_shufflevector(a, b, (2 * I + 1)...);
+}
+// Interleaves re and im: the first (Low) or the second (High) W / 2 complex numbers.
+constexpr int InterleaveIndex(int w, int k, int half) {
+  return (k % 2 == 0 ? 0 : w) + k / 2 + half * w / 2;
+}
+template <int W, std::size_t... I>
+[[gnu::always_inline]] inline Vec<W> InterleaveLow(Vec<W> re, Vec<W> im,
+                                                   std::index_sequence<I...>) {
+  return __builtin_shufflevector(re, im, InterleaveIndex(W, I, 0)...);
+}
+template <int W, std::size_t... I>
+[[gnu::always_inline]] inline Vec<W> InterleaveHigh(Vec<W> re, Vec<W> im,
+                                                    std::index_sequence<I...>) {
+  return __builtin_shufflevector(re, im, InterleaveIndex(W, I, 1)...);
+}
+
+// One level of a W x W transpose: lanes of v[i] and v[i + B] (i with bit B clear) exchanged in
+// blocks of B.
+constexpr int TransposeIndex(int w, int b, int k, bool high) {
+  return (k & b) != 0 ? (high ? k + w : k - b + w) : (high ? k + b : k);
+}
+template <int W, int B, std::size_t... I>
+[[gnu::always_inline]] inline void TransposeLevel(Vec<W>* v, std::index_sequence<I...>) {
+  Vec<W> a[W];
+  for (int i = 0; i < W; ++i) {
+    if ((i & B) != 0) continue;
+    a[i] = __builtin_shufflevector(v[i], v[i + B], TransposeIndex(W, B, I, false)...);
+    a[i + B] = __builtin_shufflevector(v[i], v[i + B], TransposeIndex(W, B, I, true)...);
+  }
+  for (int i = 0; i < W; ++i) v[i] = a[i];
+}
+// W x W transpose: out[j][l] = in[l][j].
+template <int W>
+[[gnu::always_inline]] inline void Transpose(Vec<W>* v) {
+  constexpr auto lanes = std::make_index_sequence<W>{};
+  TransposeLevel<W, 1>(v, lanes);
+  if constexpr (W > 2) TransposeLevel<W, 2>(v, lanes);
+  if constexpr (W > 4) TransposeLevel<W, 4>(v, lanes);
+}
 
 struct Plan {
   int n, sign, stages;
@@ -39,9 +96,10 @@ Plan StagesPlan(int n, int sign, const std::vector<int>& radix,
 }
 
 // DFT of R points, b_u = sum_t a_t exp(sign 2 pi i t u / R), per lane.
-template <int R>
-[[gnu::always_inline]] inline void Butterfly(int sign, const Lanes* ar, const Lanes* ai, Lanes* br,
-                                             Lanes* bi) {
+template <int R, int W>
+[[gnu::always_inline]] inline void Butterfly(int sign, const Vec<W>* ar, const Vec<W>* ai,
+                                             Vec<W>* br, Vec<W>* bi) {
+  using Lanes = Vec<W>;
   if constexpr (R == 2) {
     br[0] = ar[0] + ar[1];
     bi[0] = ai[0] + ai[1];
@@ -119,60 +177,64 @@ template <int R>
 
 // One Stockham stage of radix R on a transform of the current length n_cur = R m, stride s:
 // dst[q + s (R p + u)] = w^{p u} DFT_R(src[q + s (p + t m)])_u, w = exp(sign 2 pi i / n_cur).
-template <int R>
+// Element e of a buffer holds its kColumns lanes at 8 e; the pointers point to this group's.
+template <int R, int W>
 [[gnu::always_inline]] inline void Stage(int n_cur, int s, int sign, const double* twiddle,
-                                         const LanesU* sre, const LanesU* sim, LanesU* dre,
-                                         LanesU* dim) {
+                                         const double* sre, const double* sim, double* dre,
+                                         double* dim) {
+  using Lanes = Vec<W>;
   const int m = n_cur / R;
   for (int p = 0; p < m; ++p) {
     const double* w = twiddle + 2 * (R - 1) * p;
     for (int q = 0; q < s; ++q) {
       Lanes ar[R], ai[R], br[R], bi[R];
       for (int t = 0; t < R; ++t) {
-        ar[t] = sre[q + s * (p + t * m)];
-        ai[t] = sim[q + s * (p + t * m)];
+        ar[t] = Load<W>(sre + kColumns * (q + s * (p + t * m)));
+        ai[t] = Load<W>(sim + kColumns * (q + s * (p + t * m)));
       }
-      Butterfly<R>(sign, ar, ai, br, bi);
+      Butterfly<R, W>(sign, ar, ai, br, bi);
       const int out = q + s * R * p;
-      dre[out] = br[0];
-      dim[out] = bi[0];
+      Store<W>(dre + kColumns * out, br[0]);
+      Store<W>(dim + kColumns * out, bi[0]);
       for (int u = 1; u < R; ++u) {
         const double c = w[2 * (u - 1)], sn = w[2 * (u - 1) + 1];
-        dre[out + s * u] = br[u] * c - bi[u] * sn;
-        dim[out + s * u] = br[u] * sn + bi[u] * c;
+        Store<W>(dre + kColumns * (out + s * u), br[u] * c - bi[u] * sn);
+        Store<W>(dim + kColumns * (out + s * u), br[u] * sn + bi[u] * c);
       }
     }
   }
 }
 
-// The stages on the deinterleaved input in work (a_re, a_im = work[0, n), work[n, 2n));
-// *re, *im point to the result (a or b, by the parity of the number of stages).
-[[gnu::always_inline]] inline void Core(const Plan& plan, double* work, LanesU** re, LanesU** im) {
+// The stages on one group's deinterleaved input in work (a_re, a_im = the group's lanes of
+// elements [0, n) and [n, 2n) of work); *re, *im point to the result (a or b, by the parity of
+// the number of stages).
+template <int W>
+[[gnu::always_inline]] inline void Core(const Plan& plan, double* work, double** re, double** im) {
   const int n = plan.n;
-  LanesU* a_re = reinterpret_cast<LanesU*>(work);
-  LanesU* a_im = a_re + n;
-  LanesU* b_re = a_im + n;
-  LanesU* b_im = b_re + n;
-  LanesU *sre = a_re, *sim = a_im, *dre = b_re, *dim = b_im;
+  double* a_re = work;
+  double* a_im = a_re + kColumns * n;
+  double* b_re = a_im + kColumns * n;
+  double* b_im = b_re + kColumns * n;
+  double *sre = a_re, *sim = a_im, *dre = b_re, *dim = b_im;
   int n_cur = n, s = 1;
   const double* twiddle = plan.twiddle;
   for (int stage = 0; stage < plan.stages; ++stage) {
     const int r = plan.radix[stage];
     switch (r) {
       case 2:
-        Stage<2>(n_cur, s, plan.sign, twiddle, sre, sim, dre, dim);
+        Stage<2, W>(n_cur, s, plan.sign, twiddle, sre, sim, dre, dim);
         break;
       case 3:
-        Stage<3>(n_cur, s, plan.sign, twiddle, sre, sim, dre, dim);
+        Stage<3, W>(n_cur, s, plan.sign, twiddle, sre, sim, dre, dim);
         break;
       case 4:
-        Stage<4>(n_cur, s, plan.sign, twiddle, sre, sim, dre, dim);
+        Stage<4, W>(n_cur, s, plan.sign, twiddle, sre, sim, dre, dim);
         break;
       case 5:
-        Stage<5>(n_cur, s, plan.sign, twiddle, sre, sim, dre, dim);
+        Stage<5, W>(n_cur, s, plan.sign, twiddle, sre, sim, dre, dim);
         break;
       default:
-        Stage<7>(n_cur, s, plan.sign, twiddle, sre, sim, dre, dim);
+        Stage<7, W>(n_cur, s, plan.sign, twiddle, sre, sim, dre, dim);
         break;
     }
     twiddle += 2 * (r - 1) * (n_cur / r);
@@ -185,74 +247,54 @@ template <int R>
   *im = sim;
 }
 
-// 8 x 8 transpose: out[j][l] = in[l][j].
-[[gnu::always_inline]] inline void Transpose(Lanes* v) {
-  const Mask lo1 = {0, 8, 2, 10, 4, 12, 6, 14}, hi1 = {1, 9, 3, 11, 5, 13, 7, 15};
-  const Mask lo2 = {0, 1, 8, 9, 4, 5, 12, 13}, hi2 = {2, 3, 10, 11, 6, 7, 14, 15};
-  const Mask lo4 = {0, 1, 2, 3, 8, 9, 10, 11}, hi4 = {4, 5, 6, 7, 12, 13, 14, 15};
-  Lanes a[8], b[8];
-  for (int i = 0; i < 8; i += 2) {
-    a[i] = __builtin_shuffle(v[i], v[i + 1], lo1);
-    a[i + 1] = __builtin_shuffle(v[i], v[i + 1], hi1);
-  }
-  for (int i = 0; i < 8; i += 4) {
-    for (int j = 0; j < 2; ++j) {
-      b[i + j] = __builtin_shuffle(a[i + j], a[i + j + 2], lo2);
-      b[i + j + 2] = __builtin_shuffle(a[i + j], a[i + j + 2], hi2);
-    }
-  }
-  for (int j = 0; j < 4; ++j) {
-    v[j] = __builtin_shuffle(b[j], b[j + 4], lo4);
-    v[j + 4] = __builtin_shuffle(b[j], b[j + 4], hi4);
-  }
-}
-
+template <int W>
 [[gnu::always_inline]] inline double RunBody(const Plan& plan, const fftw_complex* in,
                                              fftw_complex* data, std::ptrdiff_t stride,
                                              double* work) {
+  using Lanes = Vec<W>;
+  constexpr auto lanes = std::make_index_sequence<W>{};
   const int n = plan.n;
-  LanesU* a_re = reinterpret_cast<LanesU*>(work);
-  LanesU* a_im = a_re + n;
-  const Mask even = {0, 2, 4, 6, 8, 10, 12, 14}, odd = {1, 3, 5, 7, 9, 11, 13, 15};
-  const Lanes k_column =
-      plan.k_column != nullptr ? *reinterpret_cast<const LanesU*>(plan.k_column) : Lanes{};
-  for (int t = 0; t < n; ++t) {
-    const double* p = reinterpret_cast<const double*>(in + t * stride);
-    const Lanes lo = *reinterpret_cast<const LanesU*>(p);
-    const Lanes hi = *reinterpret_cast<const LanesU*>(p + 8);
-    const Lanes re = __builtin_shuffle(lo, hi, even), im = __builtin_shuffle(lo, hi, odd);
-    if (plan.k_element != nullptr) {
-      const double k = plan.k_element[t];  // (-i k)(re + i im) = k im - i k re
-      a_re[t] = k * im;
-      a_im[t] = -k * re;
-    } else if (plan.k_column != nullptr) {
-      a_re[t] = k_column * im;
-      a_im[t] = -k_column * re;
-    } else {
-      a_re[t] = re;
-      a_im[t] = im;
+  double column_energy[kColumns];
+  for (int group = 0; group < kColumns; group += W) {
+    double* a_re = work + group;
+    double* a_im = a_re + kColumns * n;
+    const Lanes k_column = plan.k_column != nullptr ? Load<W>(plan.k_column + group) : Lanes{};
+    for (int t = 0; t < n; ++t) {
+      const double* p = reinterpret_cast<const double*>(in + t * stride) + 2 * group;
+      const Lanes lo = Load<W>(p), hi = Load<W>(p + W);
+      const Lanes re = EvenLanes<W>(lo, hi, lanes), im = OddLanes<W>(lo, hi, lanes);
+      if (plan.k_element != nullptr) {
+        const double k = plan.k_element[t];  // (-i k)(re + i im) = k im - i k re
+        Store<W>(a_re + kColumns * t, k * im);
+        Store<W>(a_im + kColumns * t, -k * re);
+      } else if (plan.k_column != nullptr) {
+        Store<W>(a_re + kColumns * t, k_column * im);
+        Store<W>(a_im + kColumns * t, -k_column * re);
+      } else {
+        Store<W>(a_re + kColumns * t, re);
+        Store<W>(a_im + kColumns * t, im);
+      }
     }
-  }
-  LanesU *sre, *sim;
-  Core(plan, work, &sre, &sim);
-  const Mask lo_mask = {0, 8, 1, 9, 2, 10, 3, 11}, hi_mask = {4, 12, 5, 13, 6, 14, 7, 15};
-  Lanes energy = {};
-  const Lanes weight =
-      plan.weight != nullptr ? *reinterpret_cast<const LanesU*>(plan.weight) : Lanes{};
-  for (int t = 0; t < n; ++t) {
-    Lanes re = sre[t], im = sim[t];
-    if (plan.g != nullptr) {
-      const Lanes g = *reinterpret_cast<const LanesU*>(plan.g + t * plan.g_stride);
-      energy += weight * g * (re * re + im * im);
-      re *= g;
-      im *= g;
+    double *sre, *sim;
+    Core<W>(plan, a_re, &sre, &sim);
+    Lanes energy = {};
+    const Lanes weight = plan.weight != nullptr ? Load<W>(plan.weight + group) : Lanes{};
+    for (int t = 0; t < n; ++t) {
+      Lanes re = Load<W>(sre + kColumns * t), im = Load<W>(sim + kColumns * t);
+      if (plan.g != nullptr) {
+        const Lanes g = Load<W>(plan.g + t * plan.g_stride + group);
+        energy += weight * g * (re * re + im * im);
+        re *= g;
+        im *= g;
+      }
+      double* p = reinterpret_cast<double*>(data + t * stride) + 2 * group;
+      Store<W>(p, InterleaveLow<W>(re, im, lanes));
+      Store<W>(p + W, InterleaveHigh<W>(re, im, lanes));
     }
-    double* p = reinterpret_cast<double*>(data + t * stride);
-    *reinterpret_cast<LanesU*>(p) = __builtin_shuffle(re, im, lo_mask);
-    *reinterpret_cast<LanesU*>(p + 8) = __builtin_shuffle(re, im, hi_mask);
+    for (int c = 0; c < W; ++c) column_energy[group + c] = energy[c];
   }
   double sum = 0.0;
-  for (int c = 0; c < 8; ++c) sum += energy[c];
+  for (int c = 0; c < kColumns; ++c) sum += column_energy[c];
   return sum;
 }
 
@@ -266,105 +308,116 @@ struct RowPlan {
   const double* w;  // W^k, k = 0..N: cos, sin (forward sign)
 };
 
+template <int W>
 [[gnu::always_inline]] inline void RowsForwardBody(const RowPlan& plan, const double* real,
                                                    std::ptrdiff_t real_stride, fftw_complex* out,
                                                    std::ptrdiff_t out_stride, double* work) {
+  using Lanes = Vec<W>;
   const int n = plan.core.n, m = 2 * n;
-  LanesU* a_re = reinterpret_cast<LanesU*>(work);
-  LanesU* a_im = a_re + n;
-  for (int z = 0; z < m; z += 8) {  // rows hold >= 8 readable doubles past M
-    Lanes v[8];
-    for (int l = 0; l < 8; ++l) v[l] = *reinterpret_cast<const LanesU*>(real + l * real_stride + z);
-    Transpose(v);
-    for (int j = 0; j < 8 && z + j < m; j += 2) {
-      a_re[(z + j) / 2] = v[j];
-      a_im[(z + j) / 2] = v[j + 1];
-    }
-  }
-  LanesU *zr, *zi;
-  Core(plan.core, work, &zr, &zi);
-  // X_k for k = 0..N in blocks of four complex, transposed back to the rows (complex rows hold
-  // whole blocks).
-  for (int k0 = 0; k0 <= n; k0 += 4) {
-    Lanes v[8];
-    for (int j = 0; j < 4; ++j) {
-      const int k = k0 + j;
-      if (k > n) {
-        v[2 * j] = v[2 * j + 1] = Lanes{};
-        continue;
+  for (int group = 0; group < kColumns; group += W) {
+    double* a_re = work + group;
+    double* a_im = a_re + kColumns * n;
+    const double* rows = real + group * real_stride;
+    for (int z = 0; z < m; z += W) {  // rows hold >= 8 readable doubles past M
+      Lanes v[W];
+      for (int l = 0; l < W; ++l) v[l] = Load<W>(rows + l * real_stride + z);
+      Transpose<W>(v);
+      for (int j = 0; j < W && z + j < m; j += 2) {
+        Store<W>(a_re + kColumns * ((z + j) / 2), v[j]);
+        Store<W>(a_im + kColumns * ((z + j) / 2), v[j + 1]);
       }
-      const int kk = k == n ? 0 : k, nk = k == 0 ? 0 : n - k;           // Z_N = Z_0
-      const Lanes ar = zr[kk], ai = zi[kk], br = zr[nk], bi = -zi[nk];  // Z_k, Z*_{N-k}
-      const Lanes sr = ar + br, si = ai + bi, dr = ar - br, di = ai - bi;
-      const double c = plan.w[2 * k], s = plan.w[2 * k + 1];
-      // -(i/2) W^k d = (1/2) (c di + s dr) - (i/2) (c dr - s di)
-      v[2 * j] = 0.5 * (sr + (c * di + s * dr));
-      v[2 * j + 1] = 0.5 * (si - (c * dr - s * di));
     }
-    Transpose(v);
-    for (int l = 0; l < 8; ++l) {
-      *reinterpret_cast<LanesU*>(reinterpret_cast<double*>(out + l * out_stride + k0)) = v[l];
+    double *zr, *zi;
+    Core<W>(plan.core, a_re, &zr, &zi);
+    // X_k for k = 0..N in blocks of W / 2 complex, transposed back to the rows (complex rows
+    // hold whole blocks of four).
+    for (int k0 = 0; k0 <= n; k0 += W / 2) {
+      Lanes v[W];
+      for (int j = 0; j < W / 2; ++j) {
+        const int k = k0 + j;
+        if (k > n) {
+          v[2 * j] = v[2 * j + 1] = Lanes{};
+          continue;
+        }
+        const int kk = k == n ? 0 : k, nk = k == 0 ? 0 : n - k;  // Z_N = Z_0
+        const Lanes ar = Load<W>(zr + kColumns * kk), ai = Load<W>(zi + kColumns * kk);
+        const Lanes br = Load<W>(zr + kColumns * nk), bi = -Load<W>(zi + kColumns * nk);
+        const Lanes sr = ar + br, si = ai + bi, dr = ar - br, di = ai - bi;  // Z_k, Z*_{N-k}
+        const double c = plan.w[2 * k], s = plan.w[2 * k + 1];
+        // -(i/2) W^k d = (1/2) (c di + s dr) - (i/2) (c dr - s di)
+        v[2 * j] = 0.5 * (sr + (c * di + s * dr));
+        v[2 * j + 1] = 0.5 * (si - (c * dr - s * di));
+      }
+      Transpose<W>(v);
+      for (int l = 0; l < W; ++l) {
+        Store<W>(reinterpret_cast<double*>(out + (group + l) * out_stride + k0), v[l]);
+      }
     }
   }
 }
 
+template <int W>
 [[gnu::always_inline]] inline void RowsBackwardBody(const RowPlan& plan, const fftw_complex* in,
                                                     std::ptrdiff_t in_stride, double* real,
                                                     std::ptrdiff_t real_stride, double* work) {
+  using Lanes = Vec<W>;
   const int n = plan.core.n, m = 2 * n;
-  LanesU* a_re = reinterpret_cast<LanesU*>(work);
-  LanesU* a_im = a_re + n;
-  LanesU* x_re = a_im + 3 * n;  // after the core's two buffers
-  LanesU* x_im = x_re + (n + 4);
-  for (int k0 = 0; k0 <= n; k0 += 4) {
-    Lanes v[8];
-    for (int l = 0; l < 8; ++l) {
-      v[l] = *reinterpret_cast<const LanesU*>(
-          reinterpret_cast<const double*>(in + l * in_stride + k0));
+  for (int group = 0; group < kColumns; group += W) {
+    double* a_re = work + group;
+    double* a_im = a_re + kColumns * n;
+    double* x_re = a_im + kColumns * 3 * n;  // after the core's two buffers
+    double* x_im = x_re + kColumns * (n + 4);
+    for (int k0 = 0; k0 <= n; k0 += W / 2) {
+      Lanes v[W];
+      for (int l = 0; l < W; ++l) {
+        v[l] = Load<W>(reinterpret_cast<const double*>(in + (group + l) * in_stride + k0));
+      }
+      Transpose<W>(v);
+      for (int j = 0; j < W / 2; ++j) {
+        Store<W>(x_re + kColumns * (k0 + j), v[2 * j]);
+        Store<W>(x_im + kColumns * (k0 + j), v[2 * j + 1]);
+      }
     }
-    Transpose(v);
-    for (int j = 0; j < 4; ++j) {
-      x_re[k0 + j] = v[2 * j];
-      x_im[k0 + j] = v[2 * j + 1];
+    Store<W>(x_im, Lanes{});
+    Store<W>(x_im + kColumns * n, Lanes{});
+    for (int k = 0; k < n; ++k) {
+      const Lanes ar = Load<W>(x_re + kColumns * k), ai = Load<W>(x_im + kColumns * k);
+      const Lanes br = Load<W>(x_re + kColumns * (n - k)), bi = -Load<W>(x_im + kColumns * (n - k));
+      const Lanes sr = ar + br, si = ai + bi, dr = ar - br, di = ai - bi;
+      const double c = plan.w[2 * k], s = -plan.w[2 * k + 1];  // W^-k
+      // i W^-k d = i (c + i s)(dr + i di) = -(s dr + c di) + i (c dr - s di)
+      Store<W>(a_re + kColumns * k, sr - (s * dr + c * di));
+      Store<W>(a_im + kColumns * k, si + (c * dr - s * di));
     }
-  }
-  x_im[0] = Lanes{};
-  x_im[n] = Lanes{};
-  for (int k = 0; k < n; ++k) {
-    const Lanes ar = x_re[k], ai = x_im[k], br = x_re[n - k], bi = -x_im[n - k];
-    const Lanes sr = ar + br, si = ai + bi, dr = ar - br, di = ai - bi;
-    const double c = plan.w[2 * k], s = -plan.w[2 * k + 1];  // W^-k
-    // i W^-k d = i (c + i s)(dr + i di) = -(s dr + c di) + i (c dr - s di)
-    a_re[k] = sr - (s * dr + c * di);
-    a_im[k] = si + (c * dr - s * di);
-  }
-  LanesU *zr, *zi;
-  Core(plan.core, work, &zr, &zi);
-  for (int z = 0; z < m; z += 8) {  // rows hold >= 8 writable doubles past M
-    Lanes v[8];
-    for (int j = 0; j < 8; j += 2) {
-      const int t = (z + j) / 2;
-      v[j] = t < n ? Lanes(zr[t]) : Lanes{};
-      v[j + 1] = t < n ? Lanes(zi[t]) : Lanes{};
+    double *zr, *zi;
+    Core<W>(plan.core, a_re, &zr, &zi);
+    double* rows = real + group * real_stride;
+    for (int z = 0; z < m; z += W) {  // rows hold >= 8 writable doubles past M
+      Lanes v[W];
+      for (int j = 0; j < W; j += 2) {
+        const int t = (z + j) / 2;
+        v[j] = t < n ? Load<W>(zr + kColumns * t) : Lanes{};
+        v[j + 1] = t < n ? Load<W>(zi + kColumns * t) : Lanes{};
+      }
+      Transpose<W>(v);
+      for (int l = 0; l < W; ++l) Store<W>(rows + l * real_stride + z, v[l]);
     }
-    Transpose(v);
-    for (int l = 0; l < 8; ++l) *reinterpret_cast<LanesU*>(real + l * real_stride + z) = v[l];
   }
 }
 
-// The three transforms per instruction set (isa.h).
-GRANQ_ISA_VARIANTS(double, Run, RunBody,
-                   (const Plan& plan, const fftw_complex* in, fftw_complex* data,
-                    std::ptrdiff_t stride, double* work),
-                   (plan, in, data, stride, work))
-GRANQ_ISA_VARIANTS(void, RowsForward, RowsForwardBody,
-                   (const RowPlan& plan, const double* real, std::ptrdiff_t real_stride,
-                    fftw_complex* out, std::ptrdiff_t out_stride, double* work),
-                   (plan, real, real_stride, out, out_stride, work))
-GRANQ_ISA_VARIANTS(void, RowsBackward, RowsBackwardBody,
-                   (const RowPlan& plan, const fftw_complex* in, std::ptrdiff_t in_stride,
-                    double* real, std::ptrdiff_t real_stride, double* work),
-                   (plan, in, in_stride, real, real_stride, work))
+// The three transforms per instruction set (isa.h), each at its vector width.
+GRANQ_ISA_WIDTH_VARIANTS(double, Run, RunBody,
+                         (const Plan& plan, const fftw_complex* in, fftw_complex* data,
+                          std::ptrdiff_t stride, double* work),
+                         (plan, in, data, stride, work))
+GRANQ_ISA_WIDTH_VARIANTS(void, RowsForward, RowsForwardBody,
+                         (const RowPlan& plan, const double* real, std::ptrdiff_t real_stride,
+                          fftw_complex* out, std::ptrdiff_t out_stride, double* work),
+                         (plan, real, real_stride, out, out_stride, work))
+GRANQ_ISA_WIDTH_VARIANTS(void, RowsBackward, RowsBackwardBody,
+                         (const RowPlan& plan, const fftw_complex* in, std::ptrdiff_t in_stride,
+                          double* real, std::ptrdiff_t real_stride, double* work),
+                         (plan, in, in_stride, real, real_stride, work))
 
 }  // namespace
 

@@ -30,10 +30,16 @@ namespace {
 // AMD Zen 5 (BM_EwaldDensity, BM_ErfcSum): constants, never clock reads, so that the tuned
 // parameters are reproducible. All pairs by minimum image (fewer than 3 cells of side r_c per
 // side, EwaldRealSpace's m = 1) cost per candidate pair N (N - 1) / 2; the cell path per pair
-// within r_c; the reciprocal sum per half-space k-vector and particle (both passes).
-constexpr double kAllPairsCost = 2.0;
-constexpr double kCellPairCost = 8.0;
-constexpr double kReciprocalCost = 0.5;
+// within r_c; the reciprocal sum per half-space k-vector and particle (both passes). Per
+// instruction-set level of the kernels (isa.h): without AVX-512 (AVX2, and baseline x86-64 with
+// no model of its own) the real space costs 1.5x, the reciprocal sums 1.3x (kernel_benchmark
+// BM_ErfcSum and BM_EwaldReciprocal, GRANQ_BENCH_KERNELS=portable against the default, in one
+// run on the AVX-512 machine).
+struct EwaldCostModel {
+  double all_pairs, cell_pair, reciprocal;
+};
+constexpr EwaldCostModel kAvx512EwaldModel{.all_pairs = 2.0, .cell_pair = 8.0, .reciprocal = 0.5};
+constexpr EwaldCostModel kAvx2EwaldModel{.all_pairs = 3.0, .cell_pair = 12.0, .reciprocal = 0.65};
 
 // Number of k-vectors with |n| <= n_max in the half space, for n_max = 0, 1, ...: counted up to
 // kCounted, beyond as the half-sphere volume (2 pi / 3) n_max^3 (relative error ~1 / n_max).
@@ -62,7 +68,9 @@ class HalfSpaceCount {
 
 }  // namespace
 
-EwaldParameters TuneEwald(double sum_q2, Eigen::Index n, double length, double absolute_error) {
+EwaldParameters TuneEwald(double sum_q2, Eigen::Index n, double length, double absolute_error,
+                          IsaLevel isa) {
+  const EwaldCostModel& model = isa == IsaLevel::kV4 ? kAvx512EwaldModel : kAvx2EwaldModel;
   const double volume = length * length * length;
   const double particles = static_cast<double>(n);
   const double density = particles / volume;
@@ -78,8 +86,8 @@ EwaldParameters TuneEwald(double sum_q2, Eigen::Index n, double length, double a
     return n_max;
   };
   auto real_cost = [&](double rc) {
-    if (std::floor(length / rc) < 3) return kAllPairsCost * 0.5 * particles * (particles - 1.0);
-    return kCellPairCost * particles * 2.0 / 3.0 * std::numbers::pi * density * rc * rc * rc;
+    if (std::floor(length / rc) < 3) return model.all_pairs * 0.5 * particles * (particles - 1.0);
+    return model.cell_pair * particles * 2.0 / 3.0 * std::numbers::pi * density * rc * rc * rc;
   };
   // Scan the split of the error budget between the two sums (their variances add) and r_c from
   // L/2 down to a quarter of the mean spacing; keep the cheapest by the cost model.
@@ -97,7 +105,7 @@ EwaldParameters TuneEwald(double sum_q2, Eigen::Index n, double length, double a
       if (rc > 0.5 * length || (ci > 0 && rc < rc_min)) break;
       const double alpha = alpha_for(rc, real_target);
       const int n_max = n_max_for(alpha, recip_target);
-      const double cost = real_cost(rc) + kReciprocalCost * half_space(n_max) * particles;
+      const double cost = real_cost(rc) + model.reciprocal * half_space(n_max) * particles;
       if (cost < best_cost) {
         best_cost = cost;
         best = {alpha, rc, n_max};
@@ -273,7 +281,7 @@ EwaldCoulomb::EwaldCoulomb(const PeriodicBox& box, Eigen::ArrayXd charges, doubl
       isa_(KernelIsaLevel(kernels)) {
   sum_q2_ = charge_.square().sum();
   total_charge_ = charge_.sum();
-  Configure(TuneEwald(sum_q2_, charge_.size(), box_.length, rms_force_error));
+  Configure(TuneEwald(sum_q2_, charge_.size(), box_.length, rms_force_error, isa_));
   estimated_error_ = std::hypot(EwaldRealSpaceError(sum_q2_, charge_.size(), box_.Volume(),
                                                     parameters_.alpha, parameters_.cutoff),
                                 EwaldReciprocalError(sum_q2_, charge_.size(), box_.length,

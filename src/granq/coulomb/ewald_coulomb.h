@@ -43,8 +43,10 @@ double EwaldReciprocalError(double sum_q2, Eigen::Index n, double length, double
 // Parameters whose estimated RMS force error (the two estimates added in quadrature) is below
 // `absolute_error`, at the least cost by a fixed cost model (ewald_coulomb.cc: all pairs, cell
 // pairs within r_c, k-vectors x particles), scanning the split of the error between the two
-// sums and r_c <= L/2; alpha is the smallest that meets the real-space share at r_c.
-EwaldParameters TuneEwald(double sum_q2, Eigen::Index n, double length, double absolute_error);
+// sums and r_c <= L/2; alpha is the smallest that meets the real-space share at r_c. The model is
+// that of kernels running at `isa` (one per kind of CPU, so each kind tunes reproducibly).
+EwaldParameters TuneEwald(double sum_q2, Eigen::Index n, double length, double absolute_error,
+                          IsaLevel isa = CpuIsaLevel());
 
 class EwaldCoulomb final : public CoulombSolver {
  public:

@@ -91,6 +91,27 @@ struct Context {
   double* energy;
 };
 
+// Left packing of 4 doubles by a lane mask (the AVX2 list packing): kLeftPack[mask] permutes the
+// eight 32-bit halves so that the lanes set in mask come first, in order.
+struct LeftPackTable {
+  alignas(32) int32_t index[16][8];
+};
+constexpr LeftPackTable MakeLeftPack() {
+  LeftPackTable t{};
+  for (int mask = 0; mask < 16; ++mask) {
+    int out = 0;
+    for (int lane = 0; lane < 4; ++lane) {
+      if ((mask >> lane & 1) == 0) continue;
+      t.index[mask][2 * out] = 2 * lane;
+      t.index[mask][2 * out + 1] = 2 * lane + 1;
+      ++out;
+    }
+  }
+  return t;
+}
+constexpr LeftPackTable kLeftPackTable = MakeLeftPack();
+constexpr const auto& kLeftPack = kLeftPackTable.index;
+
 // Partial sums of one particle's pair terms, lane = packed-pair index mod kLanes.
 struct Lanes {
   alignas(64) double fx[kLanes], fy[kLanes], fz[kLanes], e[kLanes];
@@ -155,7 +176,9 @@ namespace {
 #pragma GCC push_options
 #pragma GCC target("arch=x86-64-v4")
 #define GRANQ_RS_AVX512 1
+#define GRANQ_RS_AVX2 0
 #include "granq/coulomb/ewald_real_space_kernel.inc"
+#undef GRANQ_RS_AVX2
 #undef GRANQ_RS_AVX512
 #pragma GCC pop_options
 }  // namespace
@@ -166,7 +189,9 @@ namespace {
 #pragma GCC push_options
 #pragma GCC target("arch=x86-64-v3")
 #define GRANQ_RS_AVX512 0
+#define GRANQ_RS_AVX2 1
 #include "granq/coulomb/ewald_real_space_kernel.inc"
+#undef GRANQ_RS_AVX2
 #undef GRANQ_RS_AVX512
 #pragma GCC pop_options
 }  // namespace
@@ -175,7 +200,9 @@ namespace {
 namespace isa_default {
 namespace {
 #define GRANQ_RS_AVX512 0
+#define GRANQ_RS_AVX2 0
 #include "granq/coulomb/ewald_real_space_kernel.inc"
+#undef GRANQ_RS_AVX2
 #undef GRANQ_RS_AVX512
 }  // namespace
 }  // namespace isa_default

@@ -1,7 +1,8 @@
 // The pair loops of EwaldRealSpace, included by ewald_real_space.cc once per instruction set
 // (inside namespaces isa_v4, isa_v3, isa_default, the first two under #pragma GCC target), so
 // that every helper is compiled, and inlined, for that instruction set. GRANQ_RS_AVX512 selects
-// the AVX-512 mask/compress loops; the scalar loops beside them pack the same pairs in the same
+// the AVX-512 mask/compress loops, GRANQ_RS_AVX2 the AVX2 pair function and list packing (left
+// packing by a permutation table); the scalar loops beside them pack the same pairs in the same
 // order with the same arithmetic, so every variant gives the same bits (no FMA contraction in
 // the engine, IEEE sqrt and division).
 //
@@ -72,12 +73,114 @@ template <bool kTail>
   }
 }
 
+#if GRANQ_RS_AVX2
+// PairTerms on 4-lane vectors: packed pair s + l goes to lane l mod 8 of acc, as there. kVecs
+// vectors of 4 pairs from s at once (the polynomials are long dependency chains); lanes at or
+// past `count` (relative to s) load dx = 1 (finite terms) and add +0 to the sums, which leaves
+// them as they are (a sum starting at +0 never becomes -0). s must be a multiple of 4.
+template <int kVecs>
+[[gnu::always_inline]] inline void PairTermsAvx2(const Context& k, PairBuffer& b, int s, int count,
+                                                 double qi, __m256d (&acc)[4][2]) {
+  using V = __m256d;
+  const V alpha = _mm256_set1_pd(k.alpha), c = _mm256_set1_pd(k.two_alpha_over_sqrt_pi);
+  const V q_i = _mm256_set1_pd(qi), one = _mm256_set1_pd(1.0);
+  V dx[kVecs], dy[kVecs], dz[kVecs], r[kVecs], inv_r[kVecs], x[kVecs], y[kVecs], in[kVecs];
+  V shifted[kVecs], n[kVecs], red[kVecs], p[kVecs], g[kVecs], t[kVecs], h[kVecs];
+  const __m256i lane = _mm256_setr_epi64x(0, 1, 2, 3);
+#define GRANQ_EACH _Pragma("GCC unroll 4") for (int v = 0; v < kVecs; ++v)
+  GRANQ_EACH {
+    in[v] = _mm256_castsi256_pd(
+        _mm256_cmpgt_epi64(_mm256_set1_epi64x(count - 4 * v), lane));  // lane < count - 4v
+    dx[v] = _mm256_blendv_pd(one, _mm256_loadu_pd(b.dx.data() + s + 4 * v), in[v]);
+    dy[v] = _mm256_and_pd(in[v], _mm256_loadu_pd(b.dy.data() + s + 4 * v));
+    dz[v] = _mm256_and_pd(in[v], _mm256_loadu_pd(b.dz.data() + s + 4 * v));
+  }
+  GRANQ_EACH {
+    r[v] = _mm256_sqrt_pd(
+        _mm256_add_pd(_mm256_add_pd(_mm256_mul_pd(dx[v], dx[v]), _mm256_mul_pd(dy[v], dy[v])),
+                      _mm256_mul_pd(dz[v], dz[v])));
+  }
+  GRANQ_EACH {
+    x[v] = _mm256_mul_pd(alpha, r[v]);
+    t[v] = _mm256_div_pd(one, _mm256_add_pd(one, _mm256_mul_pd(_mm256_set1_pd(kErfcP), x[v])));
+  }
+  GRANQ_EACH inv_r[v] = _mm256_div_pd(one, r[v]);
+  GRANQ_EACH {
+    y[v] = _mm256_max_pd(_mm256_sub_pd(_mm256_setzero_pd(), _mm256_mul_pd(x[v], x[v])),
+                         _mm256_set1_pd(-708.0));
+    shifted[v] =
+        _mm256_add_pd(_mm256_mul_pd(y[v], _mm256_set1_pd(kLog2e)), _mm256_set1_pd(kShifter));
+    n[v] = _mm256_sub_pd(shifted[v], _mm256_set1_pd(kShifter));
+    red[v] = _mm256_sub_pd(_mm256_sub_pd(y[v], _mm256_mul_pd(n[v], _mm256_set1_pd(kLn2Hi))),
+                           _mm256_mul_pd(n[v], _mm256_set1_pd(kLn2Lo)));
+    p[v] = _mm256_set1_pd(kExpPoly[0]);
+    h[v] = _mm256_set1_pd(kErfcPoly[0]);
+  }
+  static_assert(kExpDegree <= kErfcDegree);
+#pragma GCC unroll 18
+  for (int d = 1; d <= kErfcDegree; ++d) {
+    if (d <= kExpDegree) {
+      GRANQ_EACH p[v] = _mm256_add_pd(_mm256_mul_pd(p[v], red[v]), _mm256_set1_pd(kExpPoly[d]));
+    }
+    GRANQ_EACH h[v] = _mm256_add_pd(_mm256_mul_pd(h[v], t[v]), _mm256_set1_pd(kErfcPoly[d]));
+  }
+  GRANQ_EACH {
+    const __m256i bits = _mm256_sub_epi64(_mm256_castpd_si256(shifted[v]),
+                                          _mm256_castpd_si256(_mm256_set1_pd(kShifter)));
+    const __m256i scale = _mm256_slli_epi64(_mm256_add_epi64(bits, _mm256_set1_epi64x(1023)), 52);
+    g[v] = _mm256_mul_pd(p[v], _mm256_castsi256_pd(scale));
+  }
+  for (int v = 0; v < kVecs; ++v) {
+    const int half = ((s >> 2) + v) & 1;  // lanes 0-3 or 4-7 of the eight sums
+    const V erfc_over_r = _mm256_mul_pd(_mm256_mul_pd(_mm256_mul_pd(t[v], h[v]), g[v]), inv_r[v]);
+    const V qq = _mm256_mul_pd(q_i, _mm256_loadu_pd(b.q.data() + s + 4 * v));
+    const V scalar =
+        _mm256_mul_pd(_mm256_mul_pd(qq, _mm256_add_pd(erfc_over_r, _mm256_mul_pd(c, g[v]))),
+                      _mm256_mul_pd(inv_r[v], inv_r[v]));
+    const V fx = _mm256_mul_pd(scalar, dx[v]), fy = _mm256_mul_pd(scalar, dy[v]),
+            fz = _mm256_mul_pd(scalar, dz[v]);
+    _mm256_storeu_pd(b.px.data() + s + 4 * v, fx);
+    _mm256_storeu_pd(b.py.data() + s + 4 * v, fy);
+    _mm256_storeu_pd(b.pz.data() + s + 4 * v, fz);
+    acc[0][half] = _mm256_add_pd(acc[0][half], _mm256_and_pd(in[v], fx));
+    acc[1][half] = _mm256_add_pd(acc[1][half], _mm256_and_pd(in[v], fy));
+    acc[2][half] = _mm256_add_pd(acc[2][half], _mm256_and_pd(in[v], fz));
+    acc[3][half] =
+        _mm256_add_pd(acc[3][half], _mm256_and_pd(in[v], _mm256_mul_pd(qq, erfc_over_r)));
+  }
+#undef GRANQ_EACH
+}
+
+// Packed pairs [s, s + count) into the lane sums acc (s a multiple of kLanes): four vectors at a
+// time, then one.
+[[gnu::always_inline]] inline void PairTermsRangeAvx2(const Context& k, PairBuffer& b, int s,
+                                                      int count, double qi, Lanes& acc) {
+  __m256d regs[4][2];
+  double* sums[4] = {acc.fx, acc.fy, acc.fz, acc.e};
+  for (int q = 0; q < 4; ++q) {
+    regs[q][0] = _mm256_load_pd(sums[q]);
+    regs[q][1] = _mm256_load_pd(sums[q] + 4);
+  }
+  const int end = s + count;
+  for (; s + 16 <= end; s += 16) PairTermsAvx2<4>(k, b, s, 16, qi, regs);
+  for (; s < end; s += 4) PairTermsAvx2<1>(k, b, s, end - s, qi, regs);
+  for (int q = 0; q < 4; ++q) {
+    _mm256_store_pd(sums[q], regs[q][0]);
+    _mm256_store_pd(sums[q] + 4, regs[q][1]);
+  }
+}
+#endif
+
 // All `count` packed pairs: full blocks, then the last partial block into lanes 0..
 [[gnu::always_inline]] inline void AllPairTerms(const Context& k, PairBuffer& b, int count,
                                                 double qi, Lanes& acc) {
+#if GRANQ_RS_AVX2
+  PairTermsRangeAvx2(k, b, 0, count, qi, acc);
+#else
   const int full = count - count % kLanes;
   for (int s = 0; s < full; s += kLanes) PairTerms<false>(k, b, s, kLanes, qi, acc);
   PairTerms<true>(k, b, full, count - full, qi, acc);
+#endif
 }
 
 #if GRANQ_RS_AVX512
@@ -308,6 +411,37 @@ GRANQ_AVX512 inline double LaneSum512(__m512d v) {
     b.chunk_mask[e / kLanes] = in;
     count += __builtin_popcount(in);
   }
+#elif GRANQ_RS_AVX2
+  // Left packing: the lanes in r_c are moved to the front by a permutation of the 32-bit halves
+  // (kLeftPack[mask]) and stored at full width; the reactions find their entries by index.
+  int64_t* __restrict bi = b.index.data();
+  const __m256d rc2 = _mm256_set1_pd(k.cutoff2), zero = _mm256_setzero_pd();
+  const __m256d vxi = _mm256_set1_pd(xi), vyi = _mm256_set1_pd(yi), vzi = _mm256_set1_pd(zi);
+  const __m256i lane = _mm256_setr_epi64x(0, 1, 2, 3);
+  for (int e = from; e < to; e += 4) {
+    const __m256i entry = _mm256_add_epi64(_mm256_set1_epi64x(e), lane);
+    const __m256d valid = _mm256_castsi256_pd(_mm256_cmpgt_epi64(_mm256_set1_epi64x(to), entry));
+    const __m256d dx = _mm256_sub_pd(vxi, _mm256_loadu_pd(lx + e));
+    const __m256d dy = _mm256_sub_pd(vyi, _mm256_loadu_pd(ly + e));
+    const __m256d dz = _mm256_sub_pd(vzi, _mm256_loadu_pd(lz + e));
+    const __m256d r2 = _mm256_add_pd(_mm256_add_pd(_mm256_mul_pd(dx, dx), _mm256_mul_pd(dy, dy)),
+                                     _mm256_mul_pd(dz, dz));
+    const __m256d in = _mm256_and_pd(valid, _mm256_and_pd(_mm256_cmp_pd(r2, rc2, _CMP_LT_OQ),
+                                                          _mm256_cmp_pd(r2, zero, _CMP_GT_OQ)));
+    const int mask = _mm256_movemask_pd(in);
+    const __m256i perm = _mm256_load_si256(reinterpret_cast<const __m256i*>(kLeftPack[mask]));
+    auto pack = [&](double* out, __m256d v) {
+      _mm256_storeu_pd(out + count, _mm256_castsi256_pd(
+                                        _mm256_permutevar8x32_epi32(_mm256_castpd_si256(v), perm)));
+    };
+    pack(bx, dx);
+    pack(by, dy);
+    pack(bz, dz);
+    pack(bq, _mm256_loadu_pd(lq + e));
+    _mm256_storeu_si256(reinterpret_cast<__m256i*>(bi + count),
+                        _mm256_permutevar8x32_epi32(entry, perm));
+    count += __builtin_popcount(mask);
+  }
 #else
   // The scalar reactions in ListCell find their entries by index.
   double* __restrict br2 = b.r2.data();
@@ -481,10 +615,15 @@ GRANQ_AVX512 inline double LaneSum512(__m512d v) {
 [[gnu::always_inline]] inline int Flush(const Context& k, PairBuffer& b, int count, double qi,
                                         Lanes& acc, int own_begin, int own_end) {
   const int full = count - count % kLanes;
+#if GRANQ_RS_AVX2
+  PairTermsRangeAvx2(k, b, 0, full, qi, acc);
+  if (own_end >= 0) Reactions(k, b, 0, full, own_begin, own_end);
+#else
   for (int s = 0; s < full; s += kLanes) {
     PairTerms<false>(k, b, s, kLanes, qi, acc);
     if (own_end >= 0) Reactions(k, b, s, kLanes, own_begin, own_end);
   }
+#endif
   for (int s = full; s < count; ++s) {
     b.dx[s - full] = b.dx[s];
     b.dy[s - full] = b.dy[s];
@@ -539,7 +678,7 @@ template <bool kMinimumImage>
       count = PackSegment<false>(k, seg[s], xi, yi, zi, qi, b, count, acc, own_begin, own_end);
     }
     count = Flush(k, b, count, qi, acc, own_begin, own_end);
-    PairTerms<true>(k, b, 0, count, qi, acc);
+    AllPairTerms(k, b, count, qi, acc);
     Reactions(k, b, 0, count, own_begin, own_end);
     Store(k, acc, a);
   }
@@ -552,7 +691,7 @@ template <bool kMinimumImage>
   const double qi = k.q[a];
   int count = PackSegment<true>(k, all, k.x[a], k.y[a], k.z[a], qi, b, 0, acc, 0, -1);
   count = Flush(k, b, count, qi, acc, 0, -1);
-  PairTerms<true>(k, b, 0, count, qi, acc);
+  AllPairTerms(k, b, count, qi, acc);
   Store(k, acc, a);
 }
 

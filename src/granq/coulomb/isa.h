@@ -36,19 +36,29 @@ inline IsaLevel KernelIsaLevel(Kernels kernels) {
 }  // namespace granq
 
 #define GRANQ_ISA_EXPAND(...) __VA_ARGS__
+// RET NAME(PARAMS..., IsaLevel) calling NAME##V4, NAME##V3 or NAME##Baseline.
+#define GRANQ_ISA_DISPATCH(RET, NAME, PARAMS, ARGS)          \
+  RET NAME(GRANQ_ISA_EXPAND PARAMS, ::granq::IsaLevel isa) { \
+    switch (isa) {                                           \
+      case ::granq::IsaLevel::kV4:                           \
+        return NAME##V4 ARGS;                                \
+      case ::granq::IsaLevel::kV3:                           \
+        return NAME##V3 ARGS;                                \
+      default:                                               \
+        return NAME##Baseline ARGS;                          \
+    }                                                        \
+  }
 // RET NAME(PARAMS..., IsaLevel) calling BODY ARGS compiled for that level; PARAMS and ARGS in
 // parentheses, e.g. GRANQ_ISA_VARIANTS(void, Spread, SpreadBody, (const Args& a, int n), (a, n)).
 #define GRANQ_ISA_VARIANTS(RET, NAME, BODY, PARAMS, ARGS)                             \
   __attribute__((target("arch=x86-64-v4"))) RET NAME##V4 PARAMS { return BODY ARGS; } \
   __attribute__((target("arch=x86-64-v3"))) RET NAME##V3 PARAMS { return BODY ARGS; } \
   RET NAME##Baseline PARAMS { return BODY ARGS; }                                     \
-  RET NAME(GRANQ_ISA_EXPAND PARAMS, ::granq::IsaLevel isa) {                          \
-    switch (isa) {                                                                    \
-      case ::granq::IsaLevel::kV4:                                                    \
-        return NAME##V4 ARGS;                                                         \
-      case ::granq::IsaLevel::kV3:                                                    \
-        return NAME##V3 ARGS;                                                         \
-      default:                                                                        \
-        return NAME##Baseline ARGS;                                                   \
-    }                                                                                 \
-  }
+  GRANQ_ISA_DISPATCH(RET, NAME, PARAMS, ARGS)
+// The same with BODY a template on the vector width in doubles, BODY<W> ARGS at each level with
+// W the width of one of its registers: 8 (AVX-512), 4 (AVX2), 2 (SSE2).
+#define GRANQ_ISA_WIDTH_VARIANTS(RET, NAME, BODY, PARAMS, ARGS)                          \
+  __attribute__((target("arch=x86-64-v4"))) RET NAME##V4 PARAMS { return BODY<8> ARGS; } \
+  __attribute__((target("arch=x86-64-v3"))) RET NAME##V3 PARAMS { return BODY<4> ARGS; } \
+  RET NAME##Baseline PARAMS { return BODY<2> ARGS; }                                     \
+  GRANQ_ISA_DISPATCH(RET, NAME, PARAMS, ARGS)

@@ -69,7 +69,7 @@ PppmCoulomb::PppmCoulomb(const PeriodicBox& box, Eigen::ArrayXd charges, double 
       isa_(KernelIsaLevel(kernels)) {
   sum_q2_ = charge_.square().sum();
   total_charge_ = charge_.sum();
-  Configure(TunePppm(sum_q2_, charge_.size(), box_.length, rms_force_error));
+  Configure(TunePppm(sum_q2_, charge_.size(), box_.length, rms_force_error, isa_));
   estimated_error_ = estimated_absolute_error_ / force_scale;
 }
 

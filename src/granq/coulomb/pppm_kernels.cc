@@ -5,6 +5,8 @@
 #include <cmath>
 #include <cstddef>
 
+#include "granq/coulomb/simd_vector.h"
+
 namespace granq::pppm_detail {
 namespace {
 
@@ -64,41 +66,41 @@ namespace {
 
 constexpr int kLanes = kWeightLanes;
 
-// Eight doubles as one value (GCC vector extension: one zmm, two ymm or four xmm registers, the
-// same lane-wise operations in each), loaded and stored unaligned.
-typedef double Lanes8 __attribute__((vector_size(8 * sizeof(double)), aligned(8)));
+// Eight lanes (a stencil row of 8 doubles) as 8 / W registers of the level (simd_vector.h).
+template <int W>
+using Lanes8 = simd::Octet<W>;
 static_assert(kLanes == 8);
 
 // EvaluateWeights with the order known at compile time (the same operations).
-template <int P>
-[[gnu::always_inline]] inline void Weights(const WeightTable& t, double f, Lanes8& w) {
-  w = *reinterpret_cast<const Lanes8*>(t.c[P - 1]);
-  for (int d = P - 2; d >= 0; --d) w = w * f + *reinterpret_cast<const Lanes8*>(t.c[d]);
+template <int P, int W>
+[[gnu::always_inline]] inline void Weights(const WeightTable& t, double f, Lanes8<W>& w) {
+  w = Lanes8<W>::Load(t.c[P - 1]);
+  for (int d = P - 2; d >= 0; --d) w = w * f + Lanes8<W>::Load(t.c[d]);
 }
 
 // ((t0 + t1) + (t2 + t3)) + ((t4 + t5) + t6) and so on: a fixed pairwise order.
-template <int P>
-[[gnu::always_inline]] inline void TreeSum(const Lanes8* t, Lanes8& sum) {
+template <int P, int W>
+[[gnu::always_inline]] inline void TreeSum(const Lanes8<W>* t, Lanes8<W>& sum) {
   if constexpr (P == 1) {
     sum = t[0];
   } else {
     constexpr int kHalf = (P + 1) / 2;
-    Lanes8 left, right;
-    TreeSum<kHalf>(t, left);
-    TreeSum<P - kHalf>(t + kHalf, right);
+    Lanes8<W> left, right;
+    TreeSum<kHalf, W>(t, left);
+    TreeSum<P - kHalf, W>(t + kHalf, right);
     sum = left + right;
   }
 }
 
-template <int P>
+template <int P, int W>
 [[gnu::always_inline]] inline void SpreadRange(const SpreadArgs& a, int begin, int end) {
   const WeightTable& table = WeightTableOf(P);
   const int m = a.mesh;
   for (int s = begin; s < end; ++s) {
-    Lanes8 wx, wy, wz;
-    Weights<P>(table, a.offset[3 * s], wx);
-    Weights<P>(table, a.offset[3 * s + 1], wy);
-    Weights<P>(table, a.offset[3 * s + 2], wz);
+    Lanes8<W> wx, wy, wz;
+    Weights<P, W>(table, a.offset[3 * s], wx);
+    Weights<P, W>(table, a.offset[3 * s + 1], wy);
+    Weights<P, W>(table, a.offset[3 * s + 2], wz);
     const int fx = a.first[3 * s], fy = a.first[3 * s + 1], fz = a.first[3 * s + 2];
     const double q = a.charge[s];
     for (int i = 0; i < P; ++i) {
@@ -107,115 +109,115 @@ template <int P>
       const double qx = q * wx[i];
       for (int j = 0; j < P; ++j) {
         const int iy = fy + j < m ? fy + j : fy + j - m;
-        Lanes8* row = reinterpret_cast<Lanes8*>(plane + static_cast<size_t>(iy) * a.row_stride);
+        double* row = plane + static_cast<size_t>(iy) * a.row_stride;
         const double qxy = qx * wy[j];
-        *row = *row + qxy * wz;
+        (Lanes8<W>::Load(row) + qxy * wz).Store(row);
       }
     }
   }
 }
 
-template <int P>
+template <int P, int W>
 [[gnu::always_inline]] inline void InterpolateRange(const InterpolateArgs& a, int begin, int end) {
   const WeightTable& table = WeightTableOf(P);
   const int m = a.mesh;
   for (int s = begin; s < end; ++s) {
-    Lanes8 wx, wy, wz;
-    Weights<P>(table, a.offset[3 * s], wx);
-    Weights<P>(table, a.offset[3 * s + 1], wy);
-    Weights<P>(table, a.offset[3 * s + 2], wz);
+    Lanes8<W> wx, wy, wz;
+    Weights<P, W>(table, a.offset[3 * s], wx);
+    Weights<P, W>(table, a.offset[3 * s + 1], wy);
+    Weights<P, W>(table, a.offset[3 * s + 2], wz);
     const int fx = a.first[3 * s], fy = a.first[3 * s + 1], fz = a.first[3 * s + 2];
     // Per plane, the P row terms are summed as a pairwise tree, then the planes in order: short
     // dependency chains (a running sum over all P^2 rows was latency-bound).
     int iy[P];
     for (int j = 0; j < P; ++j) iy[j] = fy + j < m ? fy + j : fy + j - m;
-    Lanes8 sx = {}, sy = {}, sz = {};
+    Lanes8<W> sx = {}, sy = {}, sz = {};
     for (int i = 0; i < P; ++i) {
       const int ix = fx + i < m ? fx + i : fx + i - m;
       const size_t plane = static_cast<size_t>(ix) * a.plane_stride + fz;
-      Lanes8 tx[P], ty[P], tz[P];
+      Lanes8<W> tx[P], ty[P], tz[P];
       for (int j = 0; j < P; ++j) {
         const size_t row = plane + static_cast<size_t>(iy[j]) * a.row_stride;
-        const Lanes8 w = (wx[i] * wy[j]) * wz;
-        tx[j] = w * *reinterpret_cast<const Lanes8*>(a.ex + row);
-        ty[j] = w * *reinterpret_cast<const Lanes8*>(a.ey + row);
-        tz[j] = w * *reinterpret_cast<const Lanes8*>(a.ez + row);
+        const Lanes8<W> w = (wx[i] * wy[j]) * wz;
+        tx[j] = w * Lanes8<W>::Load(a.ex + row);
+        ty[j] = w * Lanes8<W>::Load(a.ey + row);
+        tz[j] = w * Lanes8<W>::Load(a.ez + row);
       }
-      Lanes8 px, py, pz;
-      TreeSum<P>(tx, px);
-      TreeSum<P>(ty, py);
-      TreeSum<P>(tz, pz);
+      Lanes8<W> px, py, pz;
+      TreeSum<P, W>(tx, px);
+      TreeSum<P, W>(ty, py);
+      TreeSum<P, W>(tz, pz);
       sx += px;
       sy += py;
       sz += pz;
     }
-    auto sum = [](const Lanes8& v) {
-      return ((v[0] + v[1]) + (v[2] + v[3])) + ((v[4] + v[5]) + (v[6] + v[7]));
-    };
     const double q = a.charge[s];
-    a.fx[s] = q * sum(sx);
-    a.fy[s] = q * sum(sy);
-    a.fz[s] = q * sum(sz);
+    a.fx[s] = q * sx.PairwiseSum();
+    a.fy[s] = q * sy.PairwiseSum();
+    a.fz[s] = q * sz.PairwiseSum();
   }
 }
 
+template <int W>
 [[gnu::always_inline]] inline void SpreadBody(const SpreadArgs& a, int begin, int end) {
   switch (a.order) {
     case 1:
-      SpreadRange<1>(a, begin, end);
+      SpreadRange<1, W>(a, begin, end);
       break;
     case 2:
-      SpreadRange<2>(a, begin, end);
+      SpreadRange<2, W>(a, begin, end);
       break;
     case 3:
-      SpreadRange<3>(a, begin, end);
+      SpreadRange<3, W>(a, begin, end);
       break;
     case 4:
-      SpreadRange<4>(a, begin, end);
+      SpreadRange<4, W>(a, begin, end);
       break;
     case 5:
-      SpreadRange<5>(a, begin, end);
+      SpreadRange<5, W>(a, begin, end);
       break;
     case 6:
-      SpreadRange<6>(a, begin, end);
+      SpreadRange<6, W>(a, begin, end);
       break;
     default:
-      SpreadRange<7>(a, begin, end);
+      SpreadRange<7, W>(a, begin, end);
       break;
   }
 }
 
+template <int W>
 [[gnu::always_inline]] inline void InterpolateBody(const InterpolateArgs& a, int begin, int end) {
   switch (a.order) {
     case 1:
-      InterpolateRange<1>(a, begin, end);
+      InterpolateRange<1, W>(a, begin, end);
       break;
     case 2:
-      InterpolateRange<2>(a, begin, end);
+      InterpolateRange<2, W>(a, begin, end);
       break;
     case 3:
-      InterpolateRange<3>(a, begin, end);
+      InterpolateRange<3, W>(a, begin, end);
       break;
     case 4:
-      InterpolateRange<4>(a, begin, end);
+      InterpolateRange<4, W>(a, begin, end);
       break;
     case 5:
-      InterpolateRange<5>(a, begin, end);
+      InterpolateRange<5, W>(a, begin, end);
       break;
     case 6:
-      InterpolateRange<6>(a, begin, end);
+      InterpolateRange<6, W>(a, begin, end);
       break;
     default:
-      InterpolateRange<7>(a, begin, end);
+      InterpolateRange<7, W>(a, begin, end);
       break;
   }
 }
 
 }  // namespace
 
-GRANQ_ISA_VARIANTS(void, SpreadCharges, SpreadBody, (const SpreadArgs& a, int begin, int end),
-                   (a, begin, end))
-GRANQ_ISA_VARIANTS(void, InterpolateFields, InterpolateBody,
-                   (const InterpolateArgs& a, int begin, int end), (a, begin, end))
+// Each level with its register width (simd_vector.h).
+GRANQ_ISA_WIDTH_VARIANTS(void, SpreadCharges, SpreadBody, (const SpreadArgs& a, int begin, int end),
+                         (a, begin, end))
+GRANQ_ISA_WIDTH_VARIANTS(void, InterpolateFields, InterpolateBody,
+                         (const InterpolateArgs& a, int begin, int end), (a, begin, end))
 
 }  // namespace granq::pppm_detail

@@ -144,37 +144,72 @@ std::vector<int> FriendlySizes(int lo, int hi) {
 //  - One forward and three inverse FFTs with the k-space passes (BM_MeshFfts; RowFft and
 //    ColumnFft): ~10 ns per point up to M = 64, +3 ns per doubling of M beyond (the fields
 //    outgrow the caches; +-20 % between sizes).
+// One model per instruction-set level the kernels run at (isa.h): the AVX-512 figures above, and
+// for AVX2 (and baseline x86-64, which has no model of its own) the same tables times the ratio
+// AVX2 / AVX-512 measured for each kernel in one run on the AVX-512 machine (GRANQ_BENCH_KERNELS
+// =portable against the default): real space 1.42 at x <= 15.6 rising to 1.63 at x = 125, the
+// stencils 1.0 (p = 3) to 1.18 (p = 5, 6), the FFTs 1.35. So a CPU of each kind tunes the same
+// way every time (results stay reproducible), and an AVX2 one shifts work from the real space to
+// the mesh.
+struct CostModel {
+  double real_x[8];
+  double real_ns[8];
+  double real_slope;
+  double stencil_ns[kPppmMaxOrder + 1];
+  double fft_ns_per_point;           // up to M = 64
+  double fft_ns_per_point_doubling;  // added per doubling of M beyond
+};
+
+constexpr CostModel kAvx512Model{
+    .real_x = {0.0, 3.375, 8.0, 15.6, 27.0, 42.9, 64.0, 125.0},
+    .real_ns = {200.0, 220.0, 305.0, 500.0, 830.0, 1000.0, 1320.0, 2350.0},
+    .real_slope = 17.5,
+    .stencil_ns = {0.0, 30.0, 38.0, 48.0, 63.0, 79.0, 110.0, 147.0},
+    .fft_ns_per_point = 10.0,
+    .fft_ns_per_point_doubling = 3.0};
+
+constexpr CostModel kAvx2Model{
+    .real_x = {0.0, 3.375, 8.0, 15.6, 27.0, 42.9, 64.0, 125.0},
+    .real_ns = {284.0, 312.0, 433.0, 725.0, 1162.0, 1640.0, 2100.0, 3830.0},
+    .real_slope = 28.5,
+    .stencil_ns = {0.0, 30.0, 38.0, 48.0, 67.0, 93.0, 130.0, 165.0},
+    .fft_ns_per_point = 13.5,
+    .fft_ns_per_point_doubling = 4.0};
+
+const CostModel& CostModelOf(IsaLevel isa) {
+  return isa == IsaLevel::kV4 ? kAvx512Model : kAvx2Model;
+}
+
 struct Cost {
   double real, mesh;
   double total() const { return real + mesh; }
 };
 
-Cost ModelCost(Eigen::Index n, double length, double cutoff, int mesh, int order) {
-  constexpr double kRealX[] = {0.0, 3.375, 8.0, 15.6, 27.0, 42.9, 64.0, 125.0};
-  constexpr double kRealNs[] = {200.0, 220.0, 305.0, 500.0, 830.0, 1000.0, 1320.0, 2350.0};
-  constexpr double kRealSlope = 17.5;
-  constexpr double kStencilNs[kPppmMaxOrder + 1] = {0.0,  30.0, 38.0,  48.0,
-                                                    63.0, 79.0, 110.0, 147.0};
+Cost ModelCost(const CostModel& model, Eigen::Index n, double length, double cutoff, int mesh,
+               int order) {
   const double particles = static_cast<double>(n);
   const double volume = length * length * length;
   const double x = particles / volume * cutoff * cutoff * cutoff;
+  // The all-pairs path relative to the AVX-512 figures (~1.5 ns per candidate, ~8 ns per pair
+  // inside r_c), by the ratio of the table's first entries.
+  const double all_pairs_scale = model.real_ns[0] / kAvx512Model.real_ns[0];
   double real;
   if (std::floor(length / cutoff) < 3) {
-    // All pairs: ~1.5 ns per candidate, ~8 ns per pair inside r_c.
-    real = particles * (1.5 * particles + 8.0 * x * 4.0 * kPi / 3.0);
-  } else if (x >= kRealX[7]) {
-    real = particles * (kRealNs[7] + kRealSlope * (x - kRealX[7]));
+    real = all_pairs_scale * particles * (1.5 * particles + 8.0 * x * 4.0 * kPi / 3.0);
+  } else if (x >= model.real_x[7]) {
+    real = particles * (model.real_ns[7] + model.real_slope * (x - model.real_x[7]));
   } else {
     int i = 0;
-    while (x > kRealX[i + 1]) ++i;
-    const double f = (x - kRealX[i]) / (kRealX[i + 1] - kRealX[i]);
-    real = particles * (kRealNs[i] + f * (kRealNs[i + 1] - kRealNs[i]));
+    while (x > model.real_x[i + 1]) ++i;
+    const double f = (x - model.real_x[i]) / (model.real_x[i + 1] - model.real_x[i]);
+    real = particles * (model.real_ns[i] + f * (model.real_ns[i + 1] - model.real_ns[i]));
   }
   const double points = std::pow(static_cast<double>(mesh), 3);
   const double field_bytes = 24.0 * points;  // three fields
   const double cache = 1.0 + 0.3 * std::clamp(std::log2(field_bytes / 1048576.0) / 3.0, 0.0, 1.0);
-  const double stencil = particles * kStencilNs[order] * cache + 0.9 * points;
-  const double per_point = 10.0 + 3.0 * std::max(0.0, std::log2(mesh / 64.0));
+  const double stencil = particles * model.stencil_ns[order] * cache + 0.9 * points;
+  const double per_point = model.fft_ns_per_point +
+                           model.fft_ns_per_point_doubling * std::max(0.0, std::log2(mesh / 64.0));
   return {.real = real, .mesh = stencil + per_point * points};
 }
 
@@ -279,7 +314,9 @@ double PppmMeshError(double sum_q2, Eigen::Index n, double length, double alpha,
   return sum_q2 * std::sqrt(q / (static_cast<double>(n) * length * length * length));
 }
 
-PppmParameters TunePppm(double sum_q2, Eigen::Index n, double length, double absolute_error) {
+PppmParameters TunePppm(double sum_q2, Eigen::Index n, double length, double absolute_error,
+                        IsaLevel isa) {
+  const CostModel& model = CostModelOf(isa);
   if (!(absolute_error > 0.0) || n <= 0 || !(length > 0.0)) {
     throw ConfigError("PPPM tuning needs particles, a box and a positive force error");
   }
@@ -323,7 +360,7 @@ PppmParameters TunePppm(double sum_q2, Eigen::Index n, double length, double abs
         for (auto it = first; it != sizes.end() && *it <= 1.3 * *first; ++it) {
           // Work on one thread plus the time of real space and mesh side by side on two: the
           // choice must not depend on the thread count, and this one is good for both.
-          const Cost parts = ModelCost(n, length, cutoff, *it, order);
+          const Cost parts = ModelCost(model, n, length, cutoff, *it, order);
           const double cost = parts.total() + std::max(parts.real, parts.mesh);
           if (cost < best_cost) {
             best_cost = cost;

@@ -10,14 +10,16 @@
 // distances n^(-1/3) are tried with five splits of the error variance between the two parts,
 // each with the alpha that meets its real-space share, and for each order 3..7 the smallest
 // FFT-friendly meshes that meet the mesh share; the candidate with the lowest modelled cost
-// (ModelCost in the .cc, fitted to kernel_benchmark timings) wins. The choice never depends on
-// the thread count or on timings, so results are reproducible.
+// (ModelCost in the .cc, fitted to kernel_benchmark timings, one model per instruction-set level
+// of the kernels) wins. The choice never depends on the thread count or on timings, only on the
+// kind of CPU (isa), so results are reproducible on every machine of a kind.
 #pragma once
 
 #include <Eigen/Core>
 #include <cstddef>
 #include <vector>
 
+#include "granq/coulomb/isa.h"
 #include "granq/coulomb/pppm_parameters.h"
 
 namespace granq {
@@ -34,8 +36,10 @@ double PppmMeshError(double sum_q2, Eigen::Index n, double length, double alpha,
                      int order);
 
 // Parameters whose estimated RMS force error (real and mesh parts in quadrature) is at most
-// `absolute_error`, as described at the top. Throws ConfigError if no mesh up to 512^3 suffices.
-PppmParameters TunePppm(double sum_q2, Eigen::Index n, double length, double absolute_error);
+// `absolute_error`, as described at the top, for kernels running at `isa`. Throws ConfigError if
+// no mesh up to 512^3 suffices.
+PppmParameters TunePppm(double sum_q2, Eigen::Index n, double length, double absolute_error,
+                        IsaLevel isa = CpuIsaLevel());
 
 // Smallest even 2^a 3^b 5^c 7^d >= m that is not a multiple of 21 (sizes FFTW handles with its
 // fastest codelets; 3 * 7 sizes were measured slow).
