@@ -9,6 +9,7 @@
 #include "granq/config.h"
 #include "granq/coulomb/coulomb_solver.h"
 #include "granq/coulomb/ewald_coulomb.h"
+#include "granq/coulomb/isa.h"
 #include "granq/coulomb/pppm_tuning.h"
 #include "granq/model/kinetics.h"
 #include "granq/observe/radial_distribution.h"
@@ -143,8 +144,9 @@ double AllPairsBytes(double length, double cutoff) {
   return !(cutoff > 0.0) || std::floor(length / cutoff) < 3 ? kAllPairsBytesPerParticle : 0.0;
 }
 
-// Bytes of the Coulomb solver's own tables for a box of side `length`.
-double SolverTableBytes(const RunSpec& spec, double length) {
+// Bytes of the Coulomb solver's own tables for a box of side `length`, tuned as a CPU of kind
+// `isa` tunes (the cost models differ between AVX-512 and AVX2, pppm_tuning.h).
+double SolverTableBytesOn(const RunSpec& spec, double length, IsaLevel isa) {
   const int64_t n = Particles(spec);
   const double sum_q2 = static_cast<double>(n) * Charge(spec) * Charge(spec);
   const double error = AbsoluteError(spec, length);
@@ -153,7 +155,7 @@ double SolverTableBytes(const RunSpec& spec, double length) {
     case granq::v1::EWALD: {
       // Unknown parameters (no finite target) count as the largest n_max with all pairs.
       EwaldParameters parameters{.alpha = 0.0, .cutoff = length, .n_max = kMaxEwaldModes};
-      if (tunable) parameters = TuneEwald(sum_q2, n, length, error);
+      if (tunable) parameters = TuneEwald(sum_q2, n, length, error, isa);
       const double modes = parameters.n_max + 1.0;
       return (kEwaldBytesPerParticleAndMode * modes + AllPairsBytes(length, parameters.cutoff)) *
                  static_cast<double>(n) +
@@ -163,7 +165,7 @@ double SolverTableBytes(const RunSpec& spec, double length) {
       PppmParameters parameters{.alpha = 0.0, .cutoff = length, .mesh = kMaxPppmMesh};
       if (tunable) {
         try {
-          parameters = TunePppm(sum_q2, n, length, error);
+          parameters = TunePppm(sum_q2, n, length, error, isa);
         } catch (const std::exception&) {
           // The run will fail the same way; the bound stands for it.
         }
@@ -175,6 +177,15 @@ double SolverTableBytes(const RunSpec& spec, double length) {
     default:
       return 0.0;
   }
+}
+
+// The run may land on a node of either kind (or run the other kind's kernels): the larger.
+double SolverTableBytes(const RunSpec& spec, double length) {
+  if (spec.coulomb().method() != granq::v1::EWALD && spec.coulomb().method() != granq::v1::PPPM) {
+    return 0.0;
+  }
+  return std::max(SolverTableBytesOn(spec, length, IsaLevel::kV4),
+                  SolverTableBytesOn(spec, length, IsaLevel::kV3));
 }
 
 double SolverBytesPerParticle(const RunSpec& spec) {

@@ -3,10 +3,11 @@
 // granqd fills the unset fields of a submitted run's `resources` with FillResources, capped by
 // the node; ApplyDefaults leaves them alone. Pure and thread-safe. For EWALD and PPPM with a
 // charge, the engine's own tuners (TuneEwald, TunePppm) give n_max and the mesh as the run will
-// choose them; no Simulation is built. That takes milliseconds at accuracy 1e-4 (plus ~0.1 s
-// once per process for the PPPM tuner's table), but seconds for the finest meshes (3.4 s for
-// PPPM at N = 10^6, packing fraction 0.45, accuracy 1e-8 on the development machine), four
-// times over for a fromRun spec without a box.
+// choose them, on a CPU with AVX-512 and on one without (their cost models differ; the larger
+// tables count); no Simulation is built. That takes milliseconds at accuracy 1e-4 (plus ~0.1 s
+// once per process for the PPPM tuner's table), but seconds for the finest meshes (3.4 s per
+// kind for PPPM at N = 10^6, packing fraction 0.45, accuracy 1e-8 on the development machine),
+// four times over for a fromRun spec without a box.
 #pragma once
 
 #include <cstdint>

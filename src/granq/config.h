@@ -23,11 +23,12 @@ enum class CollisionDetection { kOverlap, kContactTime };
 
 // The force kernels the Coulomb solvers run, where they have several per instruction set.
 // kAuto: the fastest this CPU has (AVX-512 where available). kPortable: what a CPU without
-// AVX-512 runs (the portable pair loops, and the AVX2 builds of the kernels compiled per
-// instruction set): for tests, and for reproducing on this machine the trajectory of a node of
-// the other kind. The two differ in the last bits of the all-pairs (minimum-image, and Ewald /
-// PPPM real space without cells) forces only. Not part of the checkpoint: a checkpoint written
-// with one resumes with the other.
+// AVX-512 runs (the AVX2 kernels, and the Ewald / PPPM tuners' cost model of such a CPU): for
+// tests, and for reproducing on this machine the trajectory of a node of the other kind. With
+// the same Coulomb parameters the two differ in the last bits of the all-pairs (minimum-image,
+// and Ewald / PPPM real space without cells) forces only; where the two cost models tune
+// differently (PPPM at most sizes) a tuned run differs at the level of its force error. Not part
+// of the checkpoint: a checkpoint written with one resumes with the other.
 enum class Kernels { kAuto, kPortable };
 
 // Stop conditions: the run ends at whichever is reached first. A negative value means "not set".

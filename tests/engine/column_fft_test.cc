@@ -14,6 +14,7 @@
 #include <vector>
 
 #include "granq/random.h"
+#include "test_systems.h"
 
 namespace granq {
 namespace {
@@ -164,7 +165,7 @@ TEST(ColumnFft, SameBitsAtEveryInstructionSet) {
       results.push_back(out);
     }
     for (std::size_t l = 1; l < results.size(); ++l) {
-      EXPECT_TRUE(results[l] == results[0]) << "n " << n << ", level " << l;
+      EXPECT_TRUE(testing::SameBits(results[l], results[0])) << "n " << n << ", level " << l;
       EXPECT_EQ(energies[l], energies[0]) << "n " << n << ", level " << l;
     }
   }
@@ -195,8 +196,9 @@ TEST(ColumnFft, SameBitsAtEveryInstructionSet) {
       spectra.push_back(sp);
     }
     for (std::size_t l = 1; l < backs.size(); ++l) {
-      EXPECT_TRUE(spectra[l] == spectra[0]) << "forward, m " << m << ", level " << l;
-      EXPECT_TRUE(backs[l] == backs[0]) << "backward, m " << m << ", level " << l;
+      EXPECT_TRUE(testing::SameBits(spectra[l], spectra[0]))
+          << "forward, m " << m << ", level " << l;
+      EXPECT_TRUE(testing::SameBits(backs[l], backs[0])) << "backward, m " << m << ", level " << l;
     }
   }
 }

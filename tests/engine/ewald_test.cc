@@ -239,7 +239,7 @@ TEST(EwaldRealSpace, CellKernelsGiveTheSameBitsOnEveryInstructionSet) {
       const double e = real.AddForces(r, q, f);
       const char* name = kernel == Kernel::kAuto ? "best" : "no AVX-512";
       EXPECT_EQ(e, e_portable) << name << ", reach " << real.reach();
-      EXPECT_TRUE((f == f_portable).all())
+      EXPECT_TRUE(testing::SameBits(f, f_portable))
           << name << ", reach " << real.reach() << ": max difference "
           << (f - f_portable).abs().maxCoeff();
     }

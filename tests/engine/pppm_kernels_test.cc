@@ -8,6 +8,7 @@
 #include <vector>
 
 #include "granq/random.h"
+#include "test_systems.h"
 
 namespace granq {
 namespace {
@@ -66,9 +67,9 @@ TEST(PppmKernels, SameBitsAtEveryInstructionSet) {
     for (double v : rho_by_level[0]) total += v;
     EXPECT_NE(total, 0.0) << "order " << order;  // the kernels wrote something
     for (std::size_t l = 1; l < levels.size(); ++l) {
-      EXPECT_TRUE(rho_by_level[l] == rho_by_level[0])
+      EXPECT_TRUE(testing::SameBits(rho_by_level[l], rho_by_level[0]))
           << "spread, order " << order << ", level " << l;
-      EXPECT_TRUE(force_by_level[l] == force_by_level[0])
+      EXPECT_TRUE(testing::SameBits(force_by_level[l], force_by_level[0]))
           << "interpolate, order " << order << ", level " << l;
     }
   }

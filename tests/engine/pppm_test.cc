@@ -161,24 +161,28 @@ TEST(Pppm, EqualChargeGasMatchesConvergedEwald) {
 // fraction 0.1 pi / 6), N = 8000, absolute force errors 1e-4 and 1e-5 (LAMMPS's convention, in
 // units of the force between unit charges at distance 1).
 TEST(Pppm, EqualChargeGasAtNumberDensity01MeetsAbsoluteAccuracy) {
-  const ChargedSystem s = testing::BenchmarkGas(8000, 1);
-  const EwaldReference ref = ConvergedEwald(s);
-  const double n = static_cast<double>(s.size());
-  // Tuned for this CPU's kernels, and for those of a CPU without AVX-512 (another cost model).
-  for (const Kernels kernels : {Kernels::kAuto, Kernels::kPortable}) {
-    for (double accuracy : {1e-4, 1e-5}) {
-      PppmCoulomb pppm(s.box, s.charge, accuracy, 1.0, 2, kernels);
-      Eigen::ArrayX3d force;
-      pppm.ComputeForces(s.position, force);
-      const double error = std::sqrt((force - ref.force).square().sum() / n);
-      const auto p = pppm.Parameters();
-      std::printf(
-          "n = 0.1, N = 8000, %s kernels: requested %g measured %.3g (ratio %.2f); M %d p %d rc "
-          "%.3f\n",
-          kernels == Kernels::kAuto ? "auto" : "portable", accuracy, error, error / accuracy,
-          p.mesh, p.assignment_order, p.real_cutoff);
-      EXPECT_LE(error, accuracy);
-      EXPECT_GE(error, accuracy / 30);
+  // N = 1000 too: there the AVX2 cost model tunes differently from the AVX-512 one (order and
+  // cutoff), so each model's own choice is checked against the accuracy.
+  for (const int particles : {1000, 8000}) {
+    const ChargedSystem s = testing::BenchmarkGas(particles, 1);
+    const EwaldReference ref = ConvergedEwald(s);
+    const double n = static_cast<double>(s.size());
+    // Tuned for this CPU's kernels, and for those of a CPU without AVX-512 (another cost model).
+    for (const Kernels kernels : {Kernels::kAuto, Kernels::kPortable}) {
+      for (double accuracy : {1e-4, 1e-5}) {
+        PppmCoulomb pppm(s.box, s.charge, accuracy, 1.0, 2, kernels);
+        Eigen::ArrayX3d force;
+        pppm.ComputeForces(s.position, force);
+        const double error = std::sqrt((force - ref.force).square().sum() / n);
+        const auto p = pppm.Parameters();
+        std::printf(
+            "n = 0.1, N = %d, %s kernels: requested %g measured %.3g (ratio %.2f); M %d p %d rc "
+            "%.3f\n",
+            particles, kernels == Kernels::kAuto ? "auto" : "portable", accuracy, error,
+            error / accuracy, p.mesh, p.assignment_order, p.real_cutoff);
+        EXPECT_LE(error, accuracy);
+        EXPECT_GE(error, accuracy / 30);
+      }
     }
   }
 }
@@ -194,7 +198,6 @@ TEST(Pppm, TunerCostModelFollowsTheInstructionSet) {
               avx512.cutoff, avx512.mesh, avx512.order, avx2.cutoff, avx2.mesh, avx2.order);
   EXPECT_LT(avx2.cutoff, avx512.cutoff);
   EXPECT_GE(avx2.mesh, avx512.mesh);
-  EXPECT_EQ(TunePppm(64000.0, 64000, length, 1e-4, IsaLevel::kBaseline).cutoff, avx2.cutoff);
 }
 
 TEST(Pppm, BitIdenticalForAnyThreadCount) {

@@ -243,6 +243,8 @@ TEST(Simulation, ResumeMayExtendTheStopCondition) {
 // apart on an AVX-512 CPU (coulomb_test.cc, CoulombKernels), which the collisions amplify; on a
 // CPU without AVX-512 the two kinds run the same kernels and give the same bits. Either way a
 // kPortable continuation is deterministic: two resumptions of one checkpoint agree bit for bit.
+// (The Ewald tuners of the two kinds pick the same parameters for this small gas, checked
+// first: where they differ, the continuations differ at the level of the force error instead.)
 TEST(Simulation, CheckpointOfAutoKernelsResumesWithPortableKernels) {
   const bool avx512 = MinimumImageCoulomb::CpuHasAvx512();
   for (const auto method : {CoulombMethod::kMinimumImage, CoulombMethod::kEwald}) {
@@ -256,6 +258,8 @@ TEST(Simulation, CheckpointOfAutoKernelsResumesWithPortableKernels) {
     auto portable = c;
     portable.kernels = Kernels::kPortable;
     Simulation resumed(portable, checkpoint), again(portable, checkpoint);
+    ASSERT_EQ(resumed.coulomb_parameters().real_cutoff, original.coulomb_parameters().real_cutoff);
+    ASSERT_EQ(resumed.coulomb_parameters().k_cutoff, original.coulomb_parameters().k_cutoff);
     EXPECT_EQ(resumed.step(), original.step());
     EXPECT_EQ(resumed.time(), original.time());
     EXPECT_EQ(resumed.temperature(), original.temperature());

@@ -8,6 +8,7 @@
 #include <Eigen/Core>
 #include <cmath>
 #include <cstdint>
+#include <cstring>
 #include <numbers>
 
 #include "granq/config.h"
@@ -17,6 +18,14 @@
 #include "granq/random.h"
 
 namespace granq::testing {
+
+// Bit-for-bit equality of two arrays of doubles (operator== takes +0 == -0 and fails on NaN).
+template <typename A, typename B>
+bool SameBits(const A& a, const B& b) {
+  return a.size() == b.size() &&
+         std::memcmp(a.data(), b.data(), sizeof(*a.data()) * static_cast<std::size_t>(a.size())) ==
+             0;
+}
 
 // Point charges in the periodic cube.
 struct ChargedSystem {

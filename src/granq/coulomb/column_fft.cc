@@ -302,7 +302,7 @@ template <int W>
 //   X_k = (Z_k + Z*_{N-k}) / 2 - (i / 2) W^k (Z_k - Z*_{N-k}),  W = exp(-2 pi i / M), k = 0..N,
 // and its inverse Z_k = (X_k + X*_{N-k}) + i W^{-k} (X_k - X*_{N-k}) (imaginary parts of X_0 and
 // X_N ignored, as by FFTW's c2r), x_2n + i x_2n+1 = sum_k Z_k exp(2 pi i k n / N). Eight rows
-// are the lanes, brought in and out by 8 x 8 transposes.
+// are the lanes, in groups of W brought in and out by W x W transposes.
 struct RowPlan {
   Plan core;        // length N
   const double* w;  // W^k, k = 0..N: cos, sin (forward sign)

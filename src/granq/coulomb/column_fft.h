@@ -1,7 +1,8 @@
 // Complex DFTs along a strided axis of a 3D array, eight adjacent columns at a time: the columns
-// are the SIMD lanes, so every butterfly is plain 8-wide vector arithmetic (GCC vector
-// extensions: one zmm, two ymm or four xmm registers, the same lane-wise operations in each), and
-// no transform needs shuffles inside it. Mixed-radix Stockham autosort (radix 2, 3, 4, 5, 7) on a
+// are the SIMD lanes, so every butterfly is plain lane-wise vector arithmetic (GCC vector
+// extensions of one register of the level, simd_vector.h: the 8 columns as one zmm, or as 2 or
+// 4 groups of ymm or xmm width transformed in turn, the same operations in each), and no
+// transform needs shuffles inside it. Mixed-radix Stockham autosort (radix 2, 3, 4, 5, 7) on a
 // deinterleaved copy in `work`, twiddles from std::cos/sin at construction. PppmCoulomb uses it
 // for the y and x passes of its 3D transforms, where FFTW_ESTIMATE's strided plans were 2-5x
 // slower than FFTW_MEASURE's and MEASURE is not reproducible between processes.
@@ -57,17 +58,20 @@ class ColumnFft {
 };
 
 // Real-to-complex DFTs of length m (even, m / 2 Supported) along contiguous rows, eight rows at
-// a time (the lanes, by 8 x 8 transposes): FFTW's r2c / c2r conventions, unnormalised.
+// a time (the lanes, by W x W transposes, W the level's register width in doubles): FFTW's
+// r2c / c2r conventions, unnormalised.
 class RowFft {
  public:
   RowFft() = default;
   explicit RowFft(int m, IsaLevel isa = CpuIsaLevel());
 
   // Rows l = 0..7 of m reals at real + l real_stride (8 doubles past m readable) to m/2 + 1
-  // complex at out + l out_stride (room for whole blocks of four).
+  // complex at out + l out_stride (room for whole blocks of four; the modes past m/2 in the
+  // last block are written as zeros).
   void Forward(const double* real, std::ptrdiff_t real_stride, fftw_complex* out,
                std::ptrdiff_t out_stride, double* work) const;
-  // The inverse (imaginary parts of the first and last mode ignored), 8 doubles past m written.
+  // The inverse (imaginary parts of the first and last mode ignored); up to 8 doubles past m
+  // may be written (room needed, contents unspecified: the PPPM ghost points overwrite them).
   void Backward(const fftw_complex* in, std::ptrdiff_t in_stride, double* real,
                 std::ptrdiff_t real_stride, double* work) const;
 

@@ -10,23 +10,24 @@
 // the cell that comes first in the forward half of the stencil. Per cell, its particles and the
 // forward candidates within r_c of the cell's box are copied into a list (with the periodic
 // shift applied); each particle packs the list entries after it with r < r_c into a buffer
-// (AVX-512 compress where available), the pair function runs over the packed pairs at full
-// vector width with erfc and exp evaluated by polynomials (ewald_detail below, ~1e-13 relative)
-// instead of libm calls, and the reactions are gathered per list entry, then added to the
-// partners once per cell. The AVX-512 loops keep the chunks of the list on a fixed 8-entry grid
-// (successive particles then update the same 64-byte blocks of reactions, which the CPU forwards
-// from store to load), run four blocks of packed pairs at once through the pair function (its
-// polynomials are long dependency chains), keep the lane sums in registers, and expand the
+// (AVX-512 compress, or AVX2 left packing by a permutation table), the pair function runs over the
+// packed pairs at full vector width with erfc and exp evaluated by polynomials (ewald_detail below,
+// ~1e-13 relative) instead of libm calls, and the reactions are gathered per list entry, then added
+// to the partners once per cell. The AVX-512 loops keep the chunks of the list on a fixed 8-entry
+// grid (successive particles then update the same 64-byte blocks of reactions, which the CPU
+// forwards from store to load), run four blocks of packed pairs at once through the pair function
+// (its polynomials are long dependency chains), keep the lane sums in registers, and expand the
 // reactions back onto their slots by the masks of the list build instead of gathers and
-// scatters; a test checks that they give the bits of the baseline loops.
+// scatters. The AVX2 loops run the pair function on 4-lane vectors, four at a time, and keep
+// the baseline's scalar reactions; a test checks that both give the bits of the baseline loops.
 //
 // Determinism: the work is split into z-slabs of >= reach cell layers, a number fixed by the
 // geometry; a slab's pairs reach only into itself and the next slab, whose share goes to a
 // separate array added at the end, so slabs run on any threads in any order and every force is
 // summed in the same order. The pair sums of a particle go into 8 partial sums by packed-pair
 // index, the same on every instruction set (no FMA, IEEE sqrt and division; the scalar loops
-// pack the same pairs as the AVX-512 ones), and the energy adds per-particle terms in cell order,
-// so results depend neither on the thread count nor on the SIMD width. Not thread-safe: one
+// pack the same pairs as the AVX-512 and AVX2 ones), and the energy adds per-particle terms in cell
+// order, so results depend neither on the thread count nor on the SIMD width. Not thread-safe: one
 // instance per solver. All buffers are allocated in the constructor.
 #pragma once
 

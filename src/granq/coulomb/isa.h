@@ -3,7 +3,8 @@
 // CPU's best level, or at most AVX2 for SimulationConfig::kernels = kPortable (what a node
 // without AVX-512 runs). Each kernel computes the same IEEE operations in the same order at
 // every level (no FMA contraction in the engine, fixed lane counts), so the level changes the
-// speed, not the bits; kPortable lets a test check that on an AVX-512 machine.
+// speed, not the bits of a kernel; kPortable lets a test check that on an AVX-512 machine. (The
+// level also picks the tuners' cost model, pppm_tuning.h, and with it possibly the parameters.)
 //
 // GRANQ_ISA_VARIANTS replaces GCC's target_clones, which picks the clone once at load time:
 // the body (an always_inline function, so that each variant compiles it for its own level)

@@ -147,8 +147,9 @@ std::vector<int> FriendlySizes(int lo, int hi) {
 // One model per instruction-set level the kernels run at (isa.h): the AVX-512 figures above, and
 // for AVX2 (and baseline x86-64, which has no model of its own) the same tables times the ratio
 // AVX2 / AVX-512 measured for each kernel in one run on the AVX-512 machine (GRANQ_BENCH_KERNELS
-// =portable against the default): real space 1.42 at x <= 15.6 rising to 1.63 at x = 125, the
-// stencils 1.0 (p = 3) to 1.18 (p = 5, 6), the FFTs 1.35. So a CPU of each kind tunes the same
+// =portable against the default): real space 1.42, 1.42, 1.42, 1.45, 1.40, 1.64, 1.59, 1.63 at
+// the table's x (the first extrapolated), the stencils 1.0 (p = 3), 1.07, 1.18, 1.18 and 1.12
+// (p = 7), the FFTs 1.35. So a CPU of each kind tunes the same
 // way every time (results stay reproducible), and an AVX2 one shifts work from the real space to
 // the mesh.
 struct CostModel {
