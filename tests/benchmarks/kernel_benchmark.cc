@@ -185,6 +185,12 @@ BENCHMARK(BM_ErfcSum)
     ->ArgNames({"N", "threads", "rc10"})
     ->Unit(benchmark::kMillisecond)
     ->UseRealTime();
+// N = 1000 with r_c = L/2 (5 mean spacings): all pairs by minimum image (one cell).
+BENCHMARK(BM_ErfcSum)
+    ->ArgsProduct({{1000}, {1, 2}, {50}})
+    ->ArgNames({"N", "threads", "rc10"})
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime();
 
 // One forward and three inverse 3D FFTs (with the k-space multiplies) on a mesh of M^3 points,
 // M the first argument: the transform cost against the mesh size, for tuning.

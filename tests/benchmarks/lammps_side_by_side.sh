@@ -1,31 +1,39 @@
 #!/usr/bin/env bash
-# granq against LAMMPS on the same configurations, and granq's scaling.
+# granq against LAMMPS and GROMACS on the same configurations, and granq's scaling.
 #   tests/benchmarks/lammps_side_by_side.sh            side by side: minimum image vs coul/cut
 #                                                      (N=1000), Ewald (N=1000), PPPM at measured
-#                                                      errors ~1e-4 and ~1e-5 (N=8000, 64000)
+#                                                      errors ~1e-4 and ~1e-5 (N=8000, 64000),
+#                                                      with GROMACS PME (mixed and double) there
 #   tests/benchmarks/lammps_side_by_side.sh --large    the same plus PPPM at N=216000
-#   tests/benchmarks/lammps_side_by_side.sh --quick    smoke test: N=1000 only, once (~2 min)
+#   tests/benchmarks/lammps_side_by_side.sh --quick    smoke test: N=1000 only, once (~3 min)
 #   tests/benchmarks/lammps_side_by_side.sh --scaling  granq-sim alone, N=1e3..1e6 per solver;
 #                                                      writes the table into README.md
+#   --only-n=8000[,64000]  only the cases with these N (README.md untouched)
+#   --no-gromacs           LAMMPS and granq only
 # Prints a markdown table and writes it to $RESULTS (default build/bench-lammps/side_by_side.md,
-# or scaling.md), with every number in the .json beside it; all but --quick also replace the
-# table between the lammps-table (or scaling-table) markers in README.md.
+# or scaling.md), with every number in the .json beside it; all but --quick and --only-n also
+# replace the table between the lammps-table (or scaling-table) markers in README.md.
 # Environment: REPS (repetitions, default 3), TARGET (seconds per timed run, default 2),
-# BUILD_DIR (default build), WORKDIR (scratch, default $BUILD_DIR/bench-lammps/work).
-# Installs what it needs from Debian (lammps, openmpi-bin, python3, python3-numpy, time) and
-# builds granq with deploy/setup.sh if build/bin/granq-sim is missing.
+# BUILD_DIR (default build), WORKDIR (scratch, default $BUILD_DIR/bench-lammps/work),
+# GRANQ_KERNELS (auto or portable: granq-sim --kernels, portable = what a CPU without AVX-512
+# runs, to measure that kind on an AVX-512 machine; the README table is then left alone).
+# Installs what it needs from Debian (lammps, openmpi-bin, gromacs, g++, python3, python3-numpy,
+# time) and builds granq with deploy/setup.sh if build/bin/granq-sim is missing.
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 
 BUILD_DIR=${BUILD_DIR:-build}
 mode=side_by_side
+gromacs=yes
 extra=()
 for arg in "$@"; do
   case "$arg" in
     --quick) extra+=(--quick) ;;
     --large) extra+=(--large) ;;
     --scaling) mode=scaling; extra+=(--scaling) ;;
-    -h|--help) sed -n '2,17p' "$0"; exit 0 ;;
+    --only-n=*) extra+=("$arg") ;;
+    --no-gromacs) gromacs=no; extra+=(--no-gromacs) ;;
+    -h|--help) sed -n '2,19p' "$0"; exit 0 ;;
     *) echo "lammps_side_by_side.sh: unknown argument $arg" >&2; exit 2 ;;
   esac
 done
@@ -34,6 +42,8 @@ SUDO=""
 [ "$(id -u)" -eq 0 ] || SUDO=sudo
 PACKAGES=(python3 python3-numpy time)
 [ "$mode" = scaling ] || PACKAGES+=(lammps openmpi-bin)
+# gmx and gmx_d; g++ builds the small preload shim mdrun needs where the CPUID flags hide rdtscp.
+[ "$mode" = scaling ] || [ "$gromacs" = no ] || PACKAGES+=(gromacs g++)
 missing=()
 for p in "${PACKAGES[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
@@ -58,9 +68,15 @@ WORKDIR=${WORKDIR:-$OUT_DIR/work}
 RESULTS=${RESULTS:-$OUT_DIR/$mode.md}
 mkdir -p "$OUT_DIR" "$WORKDIR"
 args=(--granq-sim "$BUILD_DIR/bin/granq-sim" --lmp "$(command -v lmp || echo lmp)"
+      --gmx "$(command -v gmx || echo gmx)" --gmx-d "$(command -v gmx_d || echo gmx_d)"
       --workdir "$WORKDIR" --results "$RESULTS" --readme README.md)
 [ -z "${REPS:-}" ] || args+=(--reps "$REPS")
 [ -z "${TARGET:-}" ] || args+=(--target "$TARGET")
+if [ -n "${GRANQ_KERNELS:-}" ]; then
+  args+=(--granq-kernels "$GRANQ_KERNELS")
+  # Not the machine's own kind: a table of its own, not README's.
+  [ "$GRANQ_KERNELS" = auto ] || extra+=(--no-readme)
+fi
 start=$(date +%s)
 "$PYTHON" tests/benchmarks/side_by_side.py "${args[@]}" "${extra[@]}"
 echo "lammps_side_by_side.sh: $(( $(date +%s) - start )) s; table in $RESULTS" >&2

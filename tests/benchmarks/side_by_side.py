@@ -1,15 +1,19 @@
 #!/usr/bin/env python3
-"""granq against LAMMPS on the same configurations.
+"""granq against LAMMPS and GROMACS on the same configurations.
 
-Driven by tests/benchmarks/lammps_side_by_side.sh, which installs LAMMPS, OpenMPI and numpy and
-builds granq first. Two modes:
+Driven by tests/benchmarks/lammps_side_by_side.sh, which installs LAMMPS, OpenMPI, GROMACS and
+numpy and builds granq first. Two modes:
 
   side by side (default, or --quick): for each case, one random configuration of N equal
-  charges (q = 1, number density 0.1, d = 1, T0 = 1, seed SEED) goes to a LAMMPS data file and
-  to an inline granq spec; both codes run the same method for the same steps (fixed dt), LAMMPS
-  on 2 MPI ranks and granq-sim on 2 threads, interleaved, REPS times; their forces at step 0
-  are compared with a converged Ewald sum (granq EWALD at accuracy 1e-10, cross-checked once
-  against LAMMPS ewald 1e-10), so that they are compared at the same *measured* error.
+  charges (q = 1, number density 0.1, d = 1, T0 = 1, seed SEED) goes to a LAMMPS data file, a
+  GROMACS .gro/.top and an inline granq spec; the codes run the same method for the same steps
+  (fixed dt), LAMMPS on 2 MPI ranks, granq-sim on 2 threads, GROMACS (PME, for the PPPM cases,
+  gmx and gmx_d) on 2 cores as 1 or 2 thread-MPI ranks, whichever is faster; interleaved, REPS
+  times; their forces at step 0 are compared with a converged Ewald sum (granq EWALD at
+  accuracy 1e-10, cross-checked once against LAMMPS ewald 1e-10 and GROMACS double), so that
+  they are compared at the same *measured* error: LAMMPS's, at its fastest cutoff for the
+  requested accuracy; granq and GROMACS double tuned to at most that (GROMACS mixed runs the
+  double settings: its round-off floor on this net-charged system is above the targets).
 
   --scaling: ms/step of granq-sim alone for N = 1e3 .. 1e6 and each solver, the fitted
   exponent, peak RSS; the table goes into README.md between the scaling-table markers.
@@ -18,7 +22,9 @@ Timing. LAMMPS: "Loop time of X on 2 procs for S steps" (setup, kspace tuning an
 force excluded). granq-sim: its printed "S steps in X s" covers the stepping loop but also the
 step-0 and final snapshots and the final checkpoint, which are large at big N; so each timed
 granq measurement is two runs, S + 1 steps and 1 step, and ms/step = (X_{S+1} - X_1) / S, which
-cancels that output (the raw printed figure is kept in the JSON results).
+cancels that output (the raw printed figure is kept in the JSON results). GROMACS: md.log's
+"Time:" wall time with the counters reset after step 0 (mdrun -resetstep 1), over S steps
+(setup and the step-0 force excluded, as for LAMMPS; no trajectory or final configuration).
 """
 
 import argparse
@@ -30,6 +36,7 @@ import platform
 import re
 import shutil
 import statistics
+import struct
 import subprocess
 import sys
 import tempfile
@@ -93,6 +100,109 @@ def real_space_forces(x, length, g, rc):
 def median_range(values):
     return statistics.median(values), min(values), max(values)
 
+# GROMACS (nm, ps, g/mol, kJ/mol, e): lengths map 1:1 to nm and masses to g/mol, and epsilon-r is
+# GROMACS's Coulomb constant f = 1 / (4 pi eps0) in kJ mol^-1 nm e^-2, computed as GROMACS 2022
+# does (src/gromacs/math/units.h, CODATA 2018), so that f / epsilon_r = 1: energies in kJ/mol,
+# forces in kJ/mol/nm, times in ps and velocities in nm/ps are then granq's reduced values.
+GMX_ONE_4PI_EPS0 = 1.0 / (4.0 * math.pi * (8.8541878128e-12 * 1e-9 * 1e3) /
+                          (1.602176634e-19 ** 2 * 6.02214076e23))
+GMX_MIN_SPACING = 0.3  # finest PME grid spacing the GROMACS search tries (d units = nm)
+
+
+def fft_friendly(k):
+    for p in (2, 3, 5, 7):
+        while k % p == 0:
+            k //= p
+    return k == 1
+
+
+GMX_GRIDS = [k for k in range(8, 4097) if fft_friendly(k)]  # PME mesh sizes the search tries
+
+
+def ewald_rtol(rc, real_abs):
+    """GROMACS's ewald-rtol = erfc(beta rc) for the beta at which the Kolafa-Perram estimate of
+    the real-space RMS force error, 2 q^2 sqrt(n / rc) exp(-beta^2 rc^2), equals real_abs."""
+    x2 = math.log(2 * CHARGE * CHARGE * math.sqrt(DENSITY / rc) / real_abs)
+    return math.erfc(math.sqrt(max(x2, 1.0)))
+
+
+def read_trr(path):
+    """The frames of a GROMACS .trr file (XDR, big endian, float or double): a list of
+    {"step", "box", "x", "v", "f"} (those present) as float64 arrays."""
+    with open(path, "rb") as f:
+        data = f.read()
+    off, frames = 0, []
+    while off < len(data):
+        magic, _, slen = struct.unpack_from(">3i", data, off)
+        if magic != 1993:
+            raise Failure("%s: not a trr frame at byte %d" % (path, off))
+        off += 12 + (slen + 3) // 4 * 4
+        (_, _, box, vir, pres, _, _, xs, vs, fs, natoms, step, _) = \
+            struct.unpack_from(">13i", data, off)
+        off += 13 * 4
+        size = box // 9 if box else (xs or vs or fs) // (3 * natoms)
+        dtype = {4: ">f4", 8: ">f8"}[size]
+        off += 2 * size  # t, lambda
+        frame = {"step": step}
+        for name, nbytes in (("box", box), ("vir", vir), ("pres", pres), ("x", xs), ("v", vs),
+                             ("f", fs)):
+            if nbytes:
+                frame[name] = np.frombuffer(data, dtype=dtype, count=nbytes // size,
+                                            offset=off).astype(float).reshape(-1, 3)
+                off += nbytes
+        frames.append(frame)
+    return frames
+
+
+# Debian's GROMACS is built to read timers with rdtscp (GMX_USE_RDTSCP=ON) and mdrun stops when
+# the CPUID flags lack it, which some hypervisors hide although the instruction works. This
+# preload library (built only then) adds the flag to gmx::CpuInfo::detect()'s result; it finds
+# the enum value by name and aborts on an unexpected layout; the rdtscp it runs first would die
+# with SIGILL if the instruction really were missing.
+RDTSCP_SHIM = r"""
+#include <dlfcn.h>
+#include <x86intrin.h>
+#include <array>
+#include <cstdio>
+#include <cstdlib>
+#include <exception>
+#include <set>
+#include <string>
+#include <vector>
+namespace gmx {
+class CpuInfo {  // the data members of GROMACS 2022's gmx::CpuInfo, in order
+public:
+    enum class Feature : int;
+    static CpuInfo detect();
+    static const std::string& featureString(Feature f);
+    int supportLevel_, vendor_;
+    std::string brandString_;
+    int family_, model_, stepping_;
+    std::set<Feature> features_;
+    std::vector<std::array<int, 4>> logicalProcessors_;
+};
+CpuInfo CpuInfo::detect() {
+    auto real = reinterpret_cast<CpuInfo (*)()>(dlsym(RTLD_NEXT, "_ZN3gmx7CpuInfo6detectEv"));
+    if (!real) { std::fprintf(stderr, "rdtscp shim: no gmx::CpuInfo::detect\n"); std::abort(); }
+    CpuInfo info = real();
+    int rdtscp = -1;
+    for (int i = 0; i < 256 && rdtscp < 0; i++) {
+        try { if (featureString(static_cast<Feature>(i)) == "rdtscp") rdtscp = i; }
+        catch (const std::exception&) {}
+    }
+    if (rdtscp < 0 || info.supportLevel_ < 2 || info.supportLevel_ > 3 ||
+        info.features_.size() > 256) {
+        std::fprintf(stderr, "rdtscp shim: unexpected gmx::CpuInfo layout\n");
+        std::abort();
+    }
+    unsigned aux;
+    (void)__rdtscp(&aux);
+    info.features_.insert(static_cast<Feature>(rdtscp));
+    return info;
+}
+}
+"""
+
 
 class Bench:
     def __init__(self, args):
@@ -101,7 +211,8 @@ class Bench:
         self.work = os.path.abspath(args.workdir)
         os.makedirs(self.work, exist_ok=True)
         for name in os.listdir(self.work):  # caches of an earlier run: made afresh
-            if re.fullmatch(r"(config_\d+\.npz|reference_\d+\.npy|data_\d+\.lmp)", name):
+            if re.fullmatch(r"(config_\d+\.npz|reference_\d+\.npy|data_\d+\.lmp|"
+                            r"conf_\d+\.gro|topol_\d+\.top)", name):
                 os.remove(os.path.join(self.work, name))
         self.time_v = shutil.which("time") and os.path.exists("/usr/bin/time")
         self.configs = {}  # N -> (positions, velocities)
@@ -111,6 +222,11 @@ class Bench:
         self.lmp_env = dict(os.environ, OMP_NUM_THREADS="1")
         self.mpirun = ["mpirun"] + (["--allow-run-as-root"] if os.geteuid() == 0 else []) + \
             ["--bind-to", "none", "-np", str(args.ranks), args.lmp]
+        self.gmx_bins = {"mixed": args.gmx, "double": args.gmx_d}
+        self.gmx_env = None  # made by gromacs_setup on first use
+        self.gmx_shim = False  # whether mdrun runs with the rdtscp preload shim
+        self.gmx_errors = {}  # (N, precision, rc, order, rtol, nk) -> (rel, abs, md.log info)
+        self.gmx_spacing = {}  # (rc, order) -> (grid spacing, target) found last, to start from
 
     def tmpdir(self, prefix):
         return tempfile.mkdtemp(prefix=prefix, dir=self.work)
@@ -194,7 +310,7 @@ class Bench:
             with open(spec, "w") as f:
                 f.write(self.granq_spec(n, method, accuracy, steps, inline))
             cmd = [self.granq_sim, spec, "--out", os.path.join(d, "run"), "--threads",
-                   str(self.args.threads), "--quiet"]
+                   str(self.args.threads), "--kernels", self.args.granq_kernels, "--quiet"]
             fpath = os.path.join(d, "forces.txt")
             if forces:
                 cmd += ["--forces", fpath]
@@ -323,6 +439,253 @@ class Bench:
             s += " kmax=%s" % p.get("kmax", "?").replace(" ", ",")
         return s
 
+    # ---------------------------------------------------------------- GROMACS
+
+    def gromacs_setup(self):
+        """Environment for gmx: no backups, OpenMP threads from -ntomp only, and the rdtscp shim
+        where the CPUID flags lack rdtscp (see RDTSCP_SHIM)."""
+        if self.gmx_env is not None:
+            return self.gmx_env
+        env = dict(os.environ, GMX_MAXBACKUP="-1")
+        env.pop("OMP_NUM_THREADS", None)  # mdrun refuses a value differing from -ntomp
+        flags = ""
+        try:
+            with open("/proc/cpuinfo") as f:
+                m = re.search(r"^flags\s*:(.*)$", f.read(), re.M)
+                flags = m.group(1).split() if m else ""
+        except OSError:
+            pass
+        if flags and "rdtscp" not in flags and platform.machine() in ("x86_64", "AMD64"):
+            src = os.path.join(self.work, "gmx_rdtscp_shim.cc")
+            lib = os.path.join(self.work, "gmx_rdtscp_shim.so")
+            with open(src, "w") as f:
+                f.write(RDTSCP_SHIM)
+            run([os.environ.get("CXX", "g++"), "-O2", "-shared", "-fPIC", src, "-o", lib, "-ldl"])
+            env["LD_PRELOAD"] = lib
+            self.gmx_shim = True
+            log("  GROMACS: the CPUID flags lack rdtscp, which Debian's mdrun requires; "
+                "preloading %s" % lib)
+        self.gmx_env = env
+        return env
+
+    def gromacs_files(self, n):
+        """conf_N.gro (positions and velocities with 10 decimals: GROMACS reads a .gro at the
+        precision given by the distance between the decimal points) and topol_N.top: N atoms of
+        one type, mass 1, charge q, C6 = C12 = 0, one atom per molecule, no bonds."""
+        gro = os.path.join(self.work, "conf_%d.gro" % n)
+        top = os.path.join(self.work, "topol_%d.top" % n)
+        if not os.path.exists(gro):
+            x, v = self.config(n)
+            L = box_length(n)
+            lines = ["granq side-by-side configuration N=%d seed=%d" % (n, SEED), "%d" % n]
+            lines += ["%5d%-5s%5s%5d%15.10f%15.10f%15.10f%15.10f%15.10f%15.10f" %
+                      ((i + 1) % 100000, "ION", "Q", (i + 1) % 100000, *x[i], *v[i])
+                      for i in range(n)]
+            lines.append("%.12f %.12f %.12f" % (L, L, L))
+            with open(gro + ".tmp", "w") as f:
+                f.write("\n".join(lines) + "\n")
+            os.rename(gro + ".tmp", gro)
+            with open(top, "w") as f:
+                f.write("[ defaults ]\n; nbfunc comb-rule gen-pairs fudgeLJ fudgeQQ\n"
+                        "1 1 no 1.0 1.0\n\n[ atomtypes ]\n; name mass charge ptype c6 c12\n"
+                        "Q 1.0 0.0 A 0.0 0.0\n\n[ moleculetype ]\nION 0\n\n[ atoms ]\n"
+                        "1 Q 1 ION Q 1 %.17g 1.0\n\n[ system ]\ngranq side-by-side N=%d\n\n"
+                        "[ molecules ]\nION %d\n" % (CHARGE, n, n))
+        return gro, top
+
+    def gromacs_mdp(self, p, steps, forces):
+        return "\n".join([
+            "; granq side-by-side (tests/benchmarks/side_by_side.py): point charges, NVE",
+            "integrator = md", "dt = %.17g" % DT, "nsteps = %d" % steps,
+            "continuation = yes", "gen-vel = no", "comm-mode = None", "tcoupl = no",
+            "pcoupl = no", "constraints = none",
+            "nstxout = 0", "nstvout = 0", "nstfout = %d" % (1 if forces else 0),
+            "nstlog = 0", "nstenergy = 0", "nstcalcenergy = 100000",
+            "cutoff-scheme = Verlet", "nstlist = %d" % self.args.gmx_nstlist,
+            "verlet-buffer-tolerance = 0.005", "pbc = xyz",
+            "coulombtype = PME", "rcoulomb = %.17g" % p["rc"],
+            "vdwtype = Cut-off", "rvdw = %.17g" % p["rc"], "DispCorr = no",
+            "fourier-nx = %d" % p["nk"], "fourier-ny = %d" % p["nk"], "fourier-nz = %d" % p["nk"],
+            "pme-order = %d" % p["order"], "ewald-rtol = %.6g" % p["rtol"],
+            "ewald-geometry = 3d", "epsilon-surface = 0",
+            "epsilon-r = %.17g" % GMX_ONE_4PI_EPS0]) + "\n"
+
+    def gromacs(self, n, precision, p, steps, forces=False, ranks=None):
+        """One grompp + mdrun (precision: mixed | double) with PME settings p = {rc, order, rtol,
+        nk}, on `ranks` (default gmx_ranks) thread-MPI ranks x threads / ranks OpenMP threads
+        (-pin on, CPU only, no PME tuning, no final configuration). steps > 0: ms/step
+        from md.log's wall time with the counters reset after step 0 (-resetstep 1, so S steps
+        are timed). forces: the step-0 forces from traj.trr. Returns dict(ms, forces, info)."""
+        env = self.gromacs_setup()
+        binary = self.gmx_bins[precision]
+        gro, top = self.gromacs_files(n)
+        d = self.tmpdir("gromacs_")
+        try:
+            with open(os.path.join(d, "grompp.mdp"), "w") as f:
+                f.write(self.gromacs_mdp(p, steps, forces))
+            # The expected warnings: Ewald with a net charge (neutralised by the uniform
+            # background, as in granq and LAMMPS) and, with steps, no centre-of-mass motion
+            # removal (as in granq and LAMMPS); any other one is an error.
+            _, err = run([binary, "grompp", "-f", "grompp.mdp", "-c", gro, "-p", top, "-o",
+                          "topol.tpr", "-po", "mdout.mdp", "-maxwarn", "2"], env=env, cwd=d)
+            for w in re.findall(r"^WARNING \d+ \[[^]]*\]:\n((?:  .*\n)+)", err, re.M):
+                if not re.search(r"net\s+charge|center\s+of\s+mass\s+motion", w):
+                    raise Failure("unexpected grompp warning:\n" + w)
+            ranks = ranks or self.args.gmx_ranks
+            cmd = [binary, "mdrun", "-s", "topol.tpr", "-g", "md.log", "-o", "traj.trr",
+                   "-e", "ener.edr", "-c", "confout.gro", "-noconfout", "-ntmpi", str(ranks),
+                   "-ntomp", str(self.args.threads // ranks), "-pin", "on", "-nb", "cpu",
+                   "-pme", "cpu", "-notunepme"]
+            if steps > 0:
+                cmd += ["-resetstep", "1"]
+            run(cmd, env=env, cwd=d)
+            with open(os.path.join(d, "md.log")) as f:
+                text = f.read()
+            result = {"info": self.gromacs_info(text)}
+            if steps > 0:
+                m = re.search(r"^\s*Time:\s+([0-9.]+)\s+([0-9.]+)", text, re.M)
+                perf = re.search(r"^Performance:\s+([0-9.]+)", text, re.M)
+                if not m or not perf:
+                    raise Failure("no Time:/Performance: lines in GROMACS md.log:\n" + text[-2000:])
+                wall = float(m.group(2))
+                result["ms"] = 1e3 * wall / steps
+                # ns/day over the timed steps, as a check that those are the S steps after step 0
+                timed = float(perf.group(1)) * wall / 86400 / (DT * 1e-3)
+                if abs(timed - steps) > max(1.0, 0.02 * steps):
+                    log("    GROMACS: md.log's ns/day implies %.1f timed steps, not %d" %
+                        (timed, steps))
+            if forces:
+                frame = read_trr(os.path.join(d, "traj.trr"))[0]
+                assert frame["step"] == 0 and frame["f"].shape == (n, 3)
+                result["forces"] = frame["f"]
+            return result
+        finally:
+            shutil.rmtree(d, ignore_errors=True)
+
+    @staticmethod
+    def gromacs_info(text):
+        info = {}
+
+        def grab(pattern, key, conv=float):
+            m = re.search(pattern, text, re.M)
+            if m:
+                info[key] = conv(m.group(1))
+
+        grab(r"Using a Gaussian width \(1/beta\) of ([0-9.eE+-]+) nm", "inv_beta")
+        grab(r"updated every (\d+) steps, buffer ([0-9.]+) nm", "nstlist", int)
+        grab(r"updated every \d+ steps, buffer ([0-9.]+) nm", "buffer")
+        grab(r"updated every \d+ steps, buffer [0-9.]+ nm, rlist ([0-9.]+) nm", "rlist")
+        grab(r"Using (\d+) MPI threads?", "ranks", int)
+        grab(r"Using (\d+) OpenMP threads?", "threads", int)
+        grab(r"SIMD instructions selected at compile time:\s+(\S+)", "simd", str)
+        grab(r"Highest SIMD level supported by all nodes in run:\s+(\S+)", "simd_host", str)
+        grab(r"^GROMACS version:\s+(.*)$", "version", str)
+        return info
+
+    def gromacs_error(self, n, precision, p, ref):
+        key = (n, precision, p["rc"], p["order"], p["rtol"], p["nk"])
+        if key not in self.gmx_errors:
+            r = self.gromacs(n, precision, p, 0, forces=True)
+            self.gmx_errors[key] = rms_error(r["forces"], ref) + (r["info"],)
+            log("    GROMACS %s rc=%g order=%d ewald-rtol=%.3g grid=%d^3: measured %.3g" %
+                (precision, p["rc"], p["order"], p["rtol"], p["nk"], self.gmx_errors[key][0]))
+        return self.gmx_errors[key]
+
+    def gromacs_grid(self, n, rc, order, rtol, target, start, ref):
+        """The smallest FFT-friendly PME mesh (GMX_GRIDS, at least 2 pme-order, spacing at least
+        GMX_MIN_SPACING) at which GROMACS double's measured error is <= target: from the first
+        size >= start, steps of >= 25 % (down while the target holds, else up until it does),
+        then bisection (the error falls with the mesh). None if even the finest fails."""
+        sizes = [k for k in GMX_GRIDS if 2 * order <= k <= box_length(n) / GMX_MIN_SPACING]
+        if not sizes:
+            return None
+        p = {"rc": rc, "order": order, "rtol": rtol}
+
+        def ok(i):
+            return self.gromacs_error(n, "double", dict(p, nk=sizes[i]), ref)[0] <= target
+
+        i = next((j for j, k in enumerate(sizes) if k >= start), len(sizes) - 1)
+        if ok(i):
+            hi = i  # meets the target; look for a failing lo below
+            while True:
+                lo = next((j for j in range(hi - 1, -1, -1) if sizes[j] <= 0.8 * sizes[hi]), 0)
+                if lo == hi:
+                    return sizes[hi]  # the smallest size meets it
+                if not ok(lo):
+                    break
+                hi = lo
+        else:
+            lo = i  # fails; look for a succeeding hi above
+            while True:
+                hi = next((j for j in range(lo + 1, len(sizes)) if sizes[j] >= 1.25 * sizes[lo]),
+                          len(sizes) - 1)
+                if hi == lo:
+                    return None  # even the finest fails
+                if ok(hi):
+                    break
+                lo = hi
+        while hi - lo > 1:
+            mid = (lo + hi) // 2
+            if ok(mid):
+                hi = mid
+            else:
+                lo = mid
+        return sizes[hi]
+
+    def gromacs_tune(self, n, target, ref):
+        """GROMACS PME settings at measured error <= target (relative), fastest in GROMACS
+        double. For each pme-order in gmx_orders and rcoulomb in gmx_cutoffs (<= L/2 - 0.5):
+        ewald-rtol from the Kolafa-Perram estimate so that the real-space part is half the
+        target, then the smallest mesh meeting the target (gromacs_grid, started from the last
+        case's spacing for that pair, else the previous cutoff's); then a timing scan of those
+        candidates like LAMMPS's cutoff scan. Returns (settings, {candidate: ms}, candidates)."""
+        f_rms = float(np.sqrt(np.mean(np.sum(ref ** 2, axis=1))))
+        L = box_length(n)
+        cutoffs = [rc for rc in self.args.gmx_cutoffs if rc <= L / 2 - 0.5]
+        candidates = {}
+        for order in self.args.gmx_orders:
+            prev = None
+            for rc in cutoffs:
+                rtol = ewald_rtol(rc, 0.5 * target * f_rms)
+                if (rc, order) in self.gmx_spacing:
+                    h, t = self.gmx_spacing[(rc, order)]
+                    start = L / (h * (target / t) ** (1.0 / order))
+                elif prev:
+                    start = prev[1] * prev[0] / rc
+                else:
+                    start = L / 1.0
+                nk = self.gromacs_grid(n, rc, order, rtol, target, start, ref)
+                if nk is None:
+                    log("    GROMACS rc=%g order=%d: target not met at spacing >= %g, skipped" %
+                        (rc, order, GMX_MIN_SPACING))
+                    continue
+                prev = (nk, rc)
+                self.gmx_spacing[(rc, order)] = (L / nk, target)
+                candidates["rc=%g order=%d" % (rc, order)] = {"rc": rc, "order": order,
+                                                              "rtol": rtol, "nk": nk}
+        if not candidates:
+            raise Failure("GROMACS: no PME setting reached %.3g at N=%d" % (target, n))
+        keys = list(candidates)
+        best, timings = self.scan(
+            keys, lambda k, s: self.gromacs(n, "double", candidates[k], s)["ms"],
+            lambda k: "GROMACS double %s grid=%d^3" % (k, candidates[k]["nk"]))
+        return candidates[best], timings, candidates
+
+    def gromacs_decomposition(self, n, precision, p):
+        """thread-MPI ranks x OpenMP threads (ranks dividing --threads) for settings p: each timed
+        as in scan; returns (fastest ranks, {ranks: ms})."""
+        choices = [k for k in range(1, self.args.threads + 1) if self.args.threads % k == 0]
+        return self.scan(choices, lambda k, s: self.gromacs(n, precision, p, s, ranks=k)["ms"],
+                         lambda k: "GROMACS %s %d thread-MPI ranks x %d OpenMP threads" %
+                         (precision, k, self.args.threads // k))
+
+    def gromacs_settings(self, p, info, ranks):
+        beta = 1.0 / info["inv_beta"] if info.get("inv_beta") else float("nan")
+        return ("PME rc=%g beta=%.4g grid=%d^3 order=%d ewald-rtol=%.3g, rlist=%s nstlist=%s, "
+                "%d thread-MPI ranks x %d OpenMP threads" %
+                (p["rc"], beta, p["nk"], p["order"], p["rtol"], info.get("rlist", "?"),
+                 info.get("nstlist", "?"), ranks, self.args.threads // ranks))
+
     # ---------------------------------------------------------------- reference
 
     def reference(self, n):
@@ -352,9 +715,20 @@ class Bench:
                                  rc)
         rel, ab = rms_error(full["forces"], ref)
         rel_exact, ab_exact = rms_error(kspace["forces"] + real, ref)
-        return {"n": n, "lammps": self.lammps_settings("ewald", full["params"]), "rel": rel,
-                "abs": ab, "rel_exact_erfc": rel_exact, "abs_exact_erfc": ab_exact,
-                "ref_rms": float(np.sqrt(np.mean(np.sum(ref ** 2, axis=1))))}
+        result = {"n": n, "lammps": self.lammps_settings("ewald", full["params"]), "rel": rel,
+                  "abs": ab, "rel_exact_erfc": rel_exact, "abs_exact_erfc": ab_exact,
+                  "ref_rms": float(np.sqrt(np.mean(np.sum(ref ** 2, axis=1))))}
+        if self.args.gromacs:
+            # GROMACS double PME at a tight setting: checks the units (epsilon-r) and the
+            # configuration transfer; mixed precision at the same setting shows its floor.
+            p = {"rc": rc, "order": 10, "rtol": 1e-9,
+                 "nk": next(k for k in GMX_GRIDS if k >= box_length(n) / 0.35)}
+            for precision in ("double", "mixed"):
+                r = self.gromacs(n, precision, p, 0, forces=True)
+                result["gromacs_" + precision] = rms_error(r["forces"], ref)[0]
+            result["gromacs"] = "PME rc=%g grid=%d^3 order=%d ewald-rtol=%.0e" % (
+                p["rc"], p["nk"], p["order"], p["rtol"])
+        return result
 
     # ---------------------------------------------------------------- one case
 
@@ -372,35 +746,41 @@ class Bench:
                 return min(ms, ms_of_steps(steps))
             steps = min(self.args.max_steps, steps * 10)
 
+    def scan(self, keys, ms_of_steps, describe):
+        """ms/step of each setting in keys, the faster of two passes over the list (each run
+        about scan_target seconds; the second pass skips settings more than 10 times slower than
+        the fastest); ms_of_steps(key, steps) runs one, describe(key) names it in the log.
+        Returns (fastest key, {key: ms})."""
+        timings, steps = {}, {}
+        for key in keys + keys:
+            if key in steps and steps[key] is None:
+                continue  # failed in the first pass
+            if key in timings and timings[key] > 10 * min(timings.values()):
+                continue  # clearly not the fastest: no second run
+            s = steps.get(key) or self.args.min_steps
+            try:
+                ms = ms_of_steps(key, s)
+                if key not in steps and s * ms < 0.5e3 * self.args.scan_target:
+                    s = min(self.args.max_steps, int(1e3 * self.args.scan_target / max(ms, 1e-3)))
+                    ms = ms_of_steps(key, s)
+            except Failure as e:
+                log("    %s: failed, skipped (%s)" % (describe(key), str(e).splitlines()[0]))
+                steps[key] = None
+                continue
+            steps[key] = s
+            timings[key] = min(ms, timings.get(key, ms))
+            log("    %s: %.3f ms/step (%d steps)" % (describe(key), ms, s))
+        if not timings:
+            raise Failure("%s: failed at every setting" % describe(keys[0]))
+        return min(timings, key=timings.get), timings
+
     def scan_cutoffs(self, n, style, accuracy):
-        """LAMMPS ms/step at each real-space cutoff, the faster of two passes over the list
-        (each run about scan_target seconds; the second pass skips cutoffs more than 10 times
-        slower than the fastest); returns (fastest cutoff, {rc: ms})."""
+        """LAMMPS ms/step at each real-space cutoff (see scan); returns (fastest cutoff,
+        {rc: ms})."""
         half = box_length(n) / 2
         cutoffs = [rc for rc in self.args.cutoffs if rc <= half - 0.5]
-        timings, steps = {}, {}
-        for rc in cutoffs + cutoffs:
-            if rc in steps and steps[rc] is None:
-                continue  # failed in the first pass
-            if rc in timings and timings[rc] > 10 * min(timings.values()):
-                continue  # clearly not the fastest: no second run
-            s = steps.get(rc) or self.args.min_steps
-            try:
-                ms = self.lammps(n, style, accuracy, rc, s)["ms"]
-                if rc not in steps and s * ms < 0.5e3 * self.args.scan_target:
-                    s = min(self.args.max_steps, int(1e3 * self.args.scan_target / max(ms, 1e-3)))
-                    ms = self.lammps(n, style, accuracy, rc, s)["ms"]
-            except Failure as e:
-                log("    rc=%g: LAMMPS failed, skipped (%s)" % (rc, str(e).splitlines()[0]))
-                steps[rc] = None
-                continue
-            steps[rc] = s
-            timings[rc] = min(ms, timings.get(rc, ms))
-            log("    LAMMPS %s rc=%g: %.3f ms/step (%d steps)" % (style, rc, ms, s))
-        if not timings:
-            raise Failure("LAMMPS %s failed at every cutoff for N=%d" % (style, n))
-        best = min(timings, key=timings.get)
-        return best, timings
+        return self.scan(cutoffs, lambda rc, s: self.lammps(n, style, accuracy, rc, s)["ms"],
+                         lambda rc: "LAMMPS %s rc=%g" % (style, rc))
 
     def match_granq(self, n, method, start, target, ref):
         """The loosest request start * 2^(k/4) (k integer, at most 16 * start) whose measured
@@ -432,7 +812,8 @@ class Bench:
         return acc, rel, ab, params
 
     def case(self, name, n, method, lammps_accuracy):
-        """One row pair of the table."""
+        """One group of rows of the table: LAMMPS, granq and, for PPPM, GROMACS mixed and double
+        (at the settings tuned in double)."""
         log("case %s N=%d" % (name, n))
         ref = self.reference(n)
         style = {"MINIMUM_IMAGE": "cut", "EWALD": "ewald", "PPPM": "pppm"}[method]
@@ -451,33 +832,63 @@ class Bench:
         else:
             g_acc, g_rel, g_abs, g_params = self.match_granq(n, method, lammps_accuracy, l_rel,
                                                              ref)
-        # Step count from a short pilot of each, the same for both codes.
-        pilot_l = self.pilot(lambda s: self.lammps(n, style, lammps_accuracy, rc, s)["ms"])
-        pilot_g = self.pilot(lambda s: self.granq_timed(n, method, g_acc or 1e-4, s)["ms"])
-        steps = self.steps_for(max(pilot_l, pilot_g))
-        log("    timing %d steps x %d repetitions (pilot: LAMMPS %.3g, granq %.3g ms/step)" %
-            (steps, self.args.reps, pilot_l, pilot_g))
-        l_ms, g_ms, g_printed = [], [], []
+        # GROMACS PME (only for the PPPM cases): tuned in double to LAMMPS's measured error;
+        # mixed precision runs the same settings (its error is measured, not matched).
+        gmx = {}
+        if style == "pppm" and self.args.gromacs:
+            gp, gscan, gcands = self.gromacs_tune(n, l_rel, ref)
+            for precision in ("double", "mixed"):
+                rel, ab, info = self.gromacs_error(n, precision, gp, ref)
+                ranks, decomposition = self.gromacs_decomposition(n, precision, gp)
+                gmx[precision] = {"settings": self.gromacs_settings(gp, info, ranks),
+                                  "params": gp, "ranks": ranks, "decomposition": decomposition,
+                                  "info": info, "requested": None, "rel": rel, "abs": ab,
+                                  "ms": []}
+                log("    GROMACS %s: %s, measured relative error %.3g" %
+                    (precision, gmx[precision]["settings"], rel))
+            row["gromacs_scan"] = {k: {"ms": ms, **gcands[k]} for k, ms in gscan.items()}
+        # Step count from a short pilot of each, the same for all codes. Each timed(code)(S)
+        # returns (ms/step, granq's printed ms/step or None).
+        def run_granq(s):
+            g = self.granq_timed(n, method, g_acc or 1e-4, s)
+            return g["ms"], g["ms_printed"]
+
+        timed = {"lammps": lambda s: (self.lammps(n, style, lammps_accuracy, rc, s)["ms"], None),
+                 "granq": run_granq}
+        for precision in gmx:
+            timed["gromacs_" + precision] = (
+                lambda s, p=precision: (self.gromacs(n, p, gmx[p]["params"], s,
+                                                     ranks=gmx[p]["ranks"])["ms"], None))
+        pilots = {code: self.pilot(lambda s, f=f: f(s)[0]) for code, f in timed.items()}
+        steps = self.steps_for(max(pilots.values()))
+        log("    timing %d steps x %d repetitions (pilot ms/step: %s)" %
+            (steps, self.args.reps, ", ".join("%s %.3g" % kv for kv in pilots.items())))
+        codes = list(timed)
+        ms = {code: [] for code in codes}
+        g_printed = []
         for rep in range(self.args.reps):
-            order = ("lammps", "granq") if rep % 2 == 0 else ("granq", "lammps")
-            for code in order:
-                if code == "lammps":
-                    self.loads.append(os.getloadavg()[0])
-                    l_ms.append(self.lammps(n, style, lammps_accuracy, rc, steps)["ms"])
-                else:
-                    g = self.granq_timed(n, method, g_acc or 1e-4, steps)
-                    g_ms.append(g["ms"])
-                    g_printed.append(g["ms_printed"])
-            log("    rep %d: LAMMPS %.3f, granq %.3f ms/step" % (rep + 1, l_ms[-1], g_ms[-1]))
+            for code in (codes if rep % 2 == 0 else codes[::-1]):
+                if code != "granq":
+                    self.loads.append(os.getloadavg()[0])  # granq_timed records its own
+                value, printed = timed[code](steps)
+                ms[code].append(value)
+                if printed is not None:
+                    g_printed.append(printed)
+            log("    rep %d: " % (rep + 1) + ", ".join("%s %.3f" % (c, ms[c][-1]) for c in codes) +
+                " ms/step")
         row.update({
             "steps": steps, "scan": scan,
             "lammps": {"settings": self.lammps_settings(style, lmp["params"]),
                        "params": lmp["params"], "requested": lammps_accuracy if style != "cut"
-                       else None, "rel": l_rel, "abs": l_abs, "ms": l_ms},
+                       else None, "rel": l_rel, "abs": l_abs, "ms": ms["lammps"]},
             "granq": {"settings": self.granq_settings(g_params), "params": g_params,
-                      "requested": g_acc, "rel": g_rel, "abs": g_abs, "ms": g_ms,
+                      "requested": g_acc, "rel": g_rel, "abs": g_abs, "ms": ms["granq"],
                       "ms_printed": g_printed},
         })
+        for precision, entry in gmx.items():
+            entry["ms"] = ms["gromacs_" + precision]
+            entry["target"] = l_rel
+            row["gromacs_" + precision] = entry
         return row
 
 
@@ -488,42 +899,99 @@ def fmt_ms(values):
     return "%.4g (%.4g–%.4g)" % (med, lo, hi)
 
 
+PEERS = [("lammps", "LAMMPS"), ("gromacs_mixed", "GROMACS mixed"),
+         ("gromacs_double", "GROMACS double")]
+
+
+def missed(entry):
+    """A GROMACS entry whose measured error is above its target (LAMMPS's measured error)."""
+    return entry.get("target") is not None and entry["rel"] > entry["target"]
+
+
 def side_by_side_table(rows, cross, meta):
+    gmx_rows = [r for r in rows if "gromacs_double" in r]
     out = []
-    out.append("## granq vs LAMMPS, side by side (%s)" % meta["date"])
+    out.append("## granq vs LAMMPS%s, side by side (%s)" %
+               (" and GROMACS" if gmx_rows else "", meta["date"]))
     out.append("")
-    out.append("%s; LAMMPS %s on %d MPI ranks, granq-sim (commit %s) --threads %d; generated "
+    out.append("%s; LAMMPS %s on %d MPI ranks, %sgranq-sim (commit %s) --threads %d; generated "
                "by `tests/benchmarks/lammps_side_by_side.sh`; N equal charges q=1, "
                "number density 0.1, d=1, T0=1, seed %d, dt=%g; ms/step: median of %d "
                "(min–max), interleaved. Errors: RMS |F - F_ref| over particles at step 0, "
                "relative to RMS |F_ref| (%s); F_ref = granq EWALD at accuracy 1e-10." %
-               (meta["machine"], meta["lammps_version"], meta["ranks"], meta["commit"],
-                meta["threads"], SEED,
+               (meta["machine"], meta["lammps_version"], meta["ranks"],
+                "GROMACS %s (gmx and gmx_d) PME, " % meta["gromacs_version"] if gmx_rows else "",
+                meta["commit"], meta["threads"], SEED,
                 DT, meta["reps"], "F_ref RMS = %.4f at N=1000" % cross["ref_rms"]
                 if cross else "abs. in force units"))
     out.append("")
     if meta.get("load"):
         out.append("1-minute load average at the timed runs: median %.2g (%.2g–%.2g) on %d "
-                   "cores; other work on the machine slows both codes, 2-thread and 2-rank "
+                   "cores; other work on the machine slows all codes, 2-thread and 2-rank "
                    "runs badly, so the ranges are wide." % (*median_range(meta["load"]),
                                                          os.cpu_count() or 0))
         out.append("")
+    # Summary: one row per case, each code's measured error and median ms/step.
+    peers = [(key, label) for key, label in PEERS if any(key in r for r in rows)]
+    out.append("| case | N | granq error | granq ms/step | " +
+               " | ".join("%s error | %s ms/step" % (label, label) for _, label in peers) +
+               " | " + " | ".join("%s / granq" % label for _, label in peers) + " |")
+    out.append("|---|---|---|---|" + "---|---|" * len(peers) + "---|" * len(peers))
+    for r in rows:
+        gq = r["granq"]
+        g_med = statistics.median(gq["ms"])
+        cells = ["%s" % r["case"], "%d" % r["n"], "%.3g" % gq["rel"], "%.4g" % g_med]
+        ratios = []
+        for key, _ in peers:
+            e = r.get(key)
+            if not e:
+                cells += ["–", "–"]
+                ratios.append("–")
+                continue
+            mark = " †" if missed(e) else ""
+            cells += ["%.3g%s" % (e["rel"], mark), "%.4g" % statistics.median(e["ms"])]
+            ratios.append("**%.2f**%s" % (statistics.median(e["ms"]) / g_med, mark))
+        out.append("| " + " | ".join(cells + ratios) + " |")
+    out.append("")
+    out.append("Ratios: the peer's median ms/step over granq's (above 1: granq is faster). "
+               "Each PPPM case's target is LAMMPS's measured error: granq and GROMACS double "
+               "are tuned to the loosest setting whose measured error is at most that.")
+    if gmx_rows:
+        out.append("GROMACS (PME only, for the PPPM cases) is tuned in double precision; "
+                   "mixed precision runs the same settings.")
+    if any(missed(r[k]) for r in gmx_rows for k in ("gromacs_mixed", "gromacs_double")):
+        out.append("† above the target: GROMACS mixed precision has a round-off floor on this "
+                   "net-charged system (1e-4 and more, growing with N and the mesh; see also "
+                   "the cross-check below): its CPU PME solver skips, but does not zero, the "
+                   "k = 0 element of the mesh, so the mesh potential carries a constant of the "
+                   "order of the net charge N, whose float round-off the force interpolation "
+                   "picks up (on a neutral +-1 configuration mixed and double agree to ~2e-6); "
+                   "double precision is unaffected.")
+    out.append("")
+    # Details: one row per code.
     out.append("| case | N | code | settings | requested accuracy | measured rel. RMS error "
-               "| abs. RMS error | steps | ms/step median (min–max) | speedup LAMMPS/granq "
-               "(medians) | speedup (minima) |")
+               "| abs. RMS error | steps | ms/step median (min–max) | code / granq ms/step "
+               "(medians) | (minima) |")
     out.append("|---|---|---|---|---|---|---|---|---|---|---|")
     for r in rows:
-        lm, gq = r["lammps"], r["granq"]
-        speedup = statistics.median(lm["ms"]) / statistics.median(gq["ms"])
-        speedup_min = min(lm["ms"]) / min(gq["ms"])
-        req_l = "%.0e (abs.)" % lm["requested"] if lm["requested"] else "–"
+        gq = r["granq"]
+        for key, label in PEERS:
+            e = r.get(key)
+            if not e:
+                continue
+            if key == "lammps":
+                req = "%.0e (abs.)" % e["requested"] if e["requested"] else "–"
+            else:
+                req = "≤ %.3g (measured, in double)" % e["target"]
+            out.append("| %s | %d | %s | %s | %s | %.3g%s | %.3g | %d | %s | **%.2f** | %.2f |" %
+                       (r["case"], r["n"], label, e["settings"], req, e["rel"],
+                        " †" if key != "lammps" and missed(e) else "", e["abs"], r["steps"],
+                        fmt_ms(e["ms"]), statistics.median(e["ms"]) / statistics.median(gq["ms"]),
+                        min(e["ms"]) / min(gq["ms"])))
         req_g = "%.3g (rel. to OCP)" % gq["requested"] if gq["requested"] else "–"
-        out.append("| %s | %d | LAMMPS | %s | %s | %.3g | %.3g | %d | %s | | |" %
-                   (r["case"], r["n"], lm["settings"], req_l, lm["rel"], lm["abs"], r["steps"],
-                    fmt_ms(lm["ms"])))
-        out.append("| %s | %d | granq | %s | %s | %.3g | %.3g | %d | %s | **%.2f** | %.2f |" %
+        out.append("| %s | %d | granq | %s | %s | %.3g | %.3g | %d | %s | 1 | 1 |" %
                    (r["case"], r["n"], gq["settings"], req_g, gq["rel"], gq["abs"], r["steps"],
-                    fmt_ms(gq["ms"]), speedup, speedup_min))
+                    fmt_ms(gq["ms"])))
     out.append("")
     scans = [r for r in rows if r["scan"]]
     if scans:
@@ -536,6 +1004,49 @@ def side_by_side_table(rows, cross, meta):
                 ("**rc=%g: %.4g**" if rc == best else "rc=%g: %.4g") % (rc, ms)
                 for rc, ms in sorted(r["scan"].items())))
         out.append("")
+    if gmx_rows:
+        out.append("GROMACS double candidates (rcoulomb, pme-order; ewald-rtol from the "
+                   "Kolafa-Perram estimate so that the real-space error is half the target, "
+                   "then the smallest FFT-friendly mesh whose measured error meets the target; "
+                   "ms/step as in the LAMMPS scan; the fastest is used):")
+        out.append("")
+        for r in gmx_rows:
+            scan = r["gromacs_scan"]
+            best = min(scan, key=lambda k: scan[k]["ms"])
+            out.append("- %s N=%d: " % (r["case"], r["n"]) + ", ".join(
+                ("**%s grid=%d: %.4g**" if k == best else "%s grid=%d: %.4g") %
+                (k, c["nk"], c["ms"]) for k, c in sorted(
+                    scan.items(), key=lambda kc: (kc[1]["order"], kc[1]["rc"]))))
+        out.append("")
+        out.append("GROMACS thread-MPI ranks x OpenMP threads at the chosen settings (ms/step "
+                   "as in the scan; the faster is used):")
+        out.append("")
+        for r in gmx_rows:
+            out.append("- %s N=%d: " % (r["case"], r["n"]) + "; ".join(
+                "%s " % p + ", ".join(
+                    ("**%dx%d: %.4g**" if k == r["gromacs_" + p]["ranks"] else "%dx%d: %.4g") %
+                    (k, meta["threads"] // k, ms)
+                    for k, ms in sorted(r["gromacs_" + p]["decomposition"].items()))
+                for p in ("mixed", "double")))
+        out.append("")
+        info = gmx_rows[0]["gromacs_double"]["info"]
+        out.append("GROMACS runs: one atom type (mass 1, C6 = C12 = 0), no bonds or exclusions, "
+                   "the same positions and velocities (a .gro with 10 decimals), nm = d, "
+                   "ps = reduced time, epsilon-r = 1/(4 pi eps0) = %.9g kJ mol^-1 nm e^-2 so "
+                   "that forces in kJ/mol/nm are reduced forces; integrator md (NVE), "
+                   "comm-mode None, Verlet lists with GROMACS's automatic buffer "
+                   "(verlet-buffer-tolerance 0.005, nstlist %s; rlist as listed), energies "
+                   "only at the last step; `mdrun -nb cpu -pme cpu -notunepme -pin on`. "
+                   "Forces: step 0 of `nstfout = 1` with `nsteps = 0`, read from the .trr. "
+                   "ms/step: the wall time of md.log's `Time:` line with the counters reset "
+                   "after step 0 (`-resetstep 1`), over the S steps after it. Debian's build "
+                   "uses %s SIMD kernels (GROMACS suggests %s here)%s." %
+                   (GMX_ONE_4PI_EPS0, info.get("nstlist", "?"), info.get("simd", "?"),
+                    info.get("simd_host", "?"),
+                    "; mdrun ran with a preload shim that reports the rdtscp CPU flag the "
+                    "hypervisor hides (Debian's mdrun refuses to start otherwise)"
+                    if meta.get("gromacs_shim") else ""))
+        out.append("")
     if cross:
         out.append("Reference cross-check, N=%d: granq EWALD 1e-10 vs LAMMPS ewald 1e-10 (%s): "
                    "RMS difference %.3g relative (%.3g absolute) as LAMMPS computes it (pair "
@@ -544,11 +1055,14 @@ def side_by_side_table(rows, cross, meta):
                    "(%.3g absolute)." %
                    (cross["n"], cross["lammps"], cross["rel"], cross["abs"],
                     cross["rel_exact_erfc"], cross["abs_exact_erfc"]))
+        if "gromacs" in cross:
+            out[-1] += (" GROMACS at %s: %.3g relative in double, %.3g in mixed precision." %
+                        (cross["gromacs"], cross["gromacs_double"], cross["gromacs_mixed"]))
         out.append("")
     out.append("granq ms/step = (wall(S+1 steps) - wall(1 step)) / S, which removes the output "
                "granq-sim writes at the start and end (snapshots, checkpoint); LAMMPS: its loop "
-               "time. granq also runs hard-sphere collision detection every step, LAMMPS does "
-               "not (point charges only).")
+               "time. granq also runs hard-sphere collision detection every step, LAMMPS and "
+               "GROMACS do not (point charges only).")
     return "\n".join(out) + "\n"
 
 
@@ -655,9 +1169,28 @@ def machine_meta(args):
         version = m.group(1).strip() if m else "?"
     except (OSError, subprocess.SubprocessError):
         pass
-    return {"machine": "%s, %d cores" % (cpu, os.cpu_count() or 0), "commit": commit,
+    gmx_version = None
+    if args.gromacs:
+        gmx_version = "?"
+        try:
+            p = subprocess.run([args.gmx, "-version"], capture_output=True, text=True, timeout=60)
+            m = re.search(r"GROMACS version:\s*(.*)", p.stdout + p.stderr)
+            gmx_version = m.group(1).strip() if m else "?"
+        except (OSError, subprocess.SubprocessError):
+            pass
+    kind = "?"
+    try:
+        with open("/proc/cpuinfo") as f:
+            flags = f.read()
+        kind = "AVX-512" if " avx512f" in flags else ("AVX2" if " avx2" in flags else "SSE2")
+    except OSError:
+        pass
+    if args.granq_kernels == "portable" and kind == "AVX-512":
+        kind = "AVX-512, granq on its AVX2 kernels (--kernels portable)"
+    return {"machine": "%s (%s), %d cores" % (cpu, kind, os.cpu_count() or 0), "commit": commit,
             "date": datetime.date.today().isoformat(), "lammps_version": version,
-            "ranks": args.ranks, "threads": args.threads, "reps": args.reps}
+            "gromacs_version": gmx_version, "ranks": args.ranks, "threads": args.threads,
+            "reps": args.reps}
 
 
 def main():
@@ -667,6 +1200,8 @@ def main():
     ap.add_argument("--workdir", required=True)
     ap.add_argument("--results", required=True, help="markdown file for the table")
     ap.add_argument("--readme", help="README.md whose table to replace (not with --quick)")
+    ap.add_argument("--no-readme", dest="readme", action="store_const", const=None,
+                    help="leave README.md alone")
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--scaling", action="store_true")
     ap.add_argument("--large", action="store_true", help="also N=216000 (PPPM)")
@@ -677,14 +1212,32 @@ def main():
     ap.add_argument("--scan-target", type=float, default=0.7, help="seconds per scan run")
     ap.add_argument("--max-step-seconds", type=float, default=5.0,
                     help="--scaling: skip sizes whose step would take longer")
+    ap.add_argument("--granq-kernels", choices=["auto", "portable"], default="auto",
+                    help="granq-sim --kernels: portable runs what a CPU without AVX-512 runs")
+    ap.add_argument("--gmx", default="gmx", help="GROMACS, mixed precision")
+    ap.add_argument("--gmx-d", default="gmx_d", help="GROMACS, double precision")
+    ap.add_argument("--no-gromacs", dest="gromacs", action="store_false",
+                    help="LAMMPS and granq only")
+    ap.add_argument("--gmx-ranks", type=int, default=1,
+                    help="thread-MPI ranks of mdrun (OpenMP threads: --threads / this)")
+    ap.add_argument("--gmx-nstlist", type=int, default=10)
+    ap.add_argument("--only-n", type=lambda v: [int(x) for x in v.split(",")],
+                    help="only the cases with these N (comma-separated); README untouched")
     args = ap.parse_args()
     args.min_steps, args.max_steps = 5, 20000
     args.cutoffs = [2.5, 3, 3.5, 4, 5, 6, 7, 8, 9, 10]
     args.scaling_sizes = [1000, 8000, 64000, 216000, 1000000]
+    # GROMACS search: rcoulomb x pme-order (4 is GROMACS's default; 5-8 need coarser meshes)
+    args.gmx_cutoffs, args.gmx_orders = [4, 5, 6, 8, 10], [4, 5, 6, 8]
     if args.quick:
         args.reps, args.target, args.scan_target = args.reps or 1, 0.5, 0.3
         args.cutoffs = [3, 5]
         args.scaling_sizes = [1000, 8000]
+        args.gmx_cutoffs, args.gmx_orders = [4, 6], [4, 6]
+    if args.scaling:
+        args.gromacs = False
+    if args.threads % args.gmx_ranks:
+        ap.error("--threads must be a multiple of --gmx-ranks")
     args.reps = args.reps or 3
     meta = machine_meta(args)
     bench = Bench(args)
@@ -714,11 +1267,16 @@ def main():
         for n in sizes:
             for acc in (1e-4, 1e-5):
                 cases.append(("PPPM %.0e" % acc, n, "PPPM", acc))
+    if args.only_n:
+        cases = [c for c in cases if c[1] in args.only_n]
+        if not cases:
+            raise Failure("no case with N in %s" % args.only_n)
     cross = bench.cross_check(1000)
     log("cross-check N=1000: granq EWALD 1e-10 vs LAMMPS ewald 1e-10: %.3g relative, with "
         "the exact erfc %.3g" % (cross["rel"], cross["rel_exact_erfc"]))
     rows = [bench.case(*c) for c in cases]
     meta["load"] = bench.loads
+    meta["gromacs_shim"] = bench.gmx_shim
     table = side_by_side_table(rows, cross, meta)
     table += "\nTotal runtime of the script: %.0f s.\n" % (time.time() - start)
     print(table)
@@ -727,9 +1285,8 @@ def main():
     with open(os.path.splitext(args.results)[0] + ".json", "w") as f:
         json.dump({"meta": meta, "cross_check": cross, "rows": rows}, f, indent=1, default=str)
     log("wrote %s" % args.results)
-    if args.readme and not args.quick:
-        write_readme(args.readme, table.replace("## granq vs LAMMPS", "### granq vs LAMMPS"),
-                     "lammps-table")
+    if args.readme and not args.quick and not args.only_n:
+        write_readme(args.readme, "#" + table, "lammps-table")  # "## title" -> "### title"
         log("updated %s" % args.readme)
 
 

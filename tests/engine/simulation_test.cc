@@ -243,8 +243,10 @@ TEST(Simulation, ResumeMayExtendTheStopCondition) {
 // apart on an AVX-512 CPU (coulomb_test.cc, CoulombKernels), which the collisions amplify; on a
 // CPU without AVX-512 the two kinds run the same kernels and give the same bits. Either way a
 // kPortable continuation is deterministic: two resumptions of one checkpoint agree bit for bit.
-// (The Ewald tuners of the two kinds pick the same parameters for this small gas, checked
-// first: where they differ, the continuations differ at the level of the force error instead.)
+// Ewald is tuned by each kind's cost model: for this small gas the AVX-512 one sums all pairs
+// (r_c = L/2, its own kernel) and the AVX2 one takes cells (r_c < L/3), so on an AVX-512 CPU
+// the Ewald continuation differs at the level of the force error (1e-4), only its determinism
+// and the restored state are checked; on a CPU without AVX-512 both tune alike.
 TEST(Simulation, CheckpointOfAutoKernelsResumesWithPortableKernels) {
   const bool avx512 = MinimumImageCoulomb::CpuHasAvx512();
   for (const auto method : {CoulombMethod::kMinimumImage, CoulombMethod::kEwald}) {
@@ -258,8 +260,10 @@ TEST(Simulation, CheckpointOfAutoKernelsResumesWithPortableKernels) {
     auto portable = c;
     portable.kernels = Kernels::kPortable;
     Simulation resumed(portable, checkpoint), again(portable, checkpoint);
-    ASSERT_EQ(resumed.coulomb_parameters().real_cutoff, original.coulomb_parameters().real_cutoff);
-    ASSERT_EQ(resumed.coulomb_parameters().k_cutoff, original.coulomb_parameters().k_cutoff);
+    const bool same_parameters =
+        resumed.coulomb_parameters().real_cutoff == original.coulomb_parameters().real_cutoff &&
+        resumed.coulomb_parameters().k_cutoff == original.coulomb_parameters().k_cutoff;
+    EXPECT_EQ(same_parameters, method == CoulombMethod::kMinimumImage || !avx512);
     EXPECT_EQ(resumed.step(), original.step());
     EXPECT_EQ(resumed.time(), original.time());
     EXPECT_EQ(resumed.temperature(), original.temperature());
@@ -278,7 +282,9 @@ TEST(Simulation, CheckpointOfAutoKernelsResumesWithPortableKernels) {
         "%s, 200 steps after the checkpoint: kPortable vs kAuto relative temperature difference "
         "%.2e, largest position difference %.2e d\n",
         method == CoulombMethod::kEwald ? "Ewald" : "minimum image", dt, dx);
-    EXPECT_LE(dt, 1e-9);
+    // Different parameters: forces 1e-4 apart (the requested accuracy), 200 steps of a gas whose
+    // temperature moves by collisions only; the temperatures stay within 1e-3 of each other.
+    EXPECT_LE(dt, same_parameters ? 1e-9 : 1e-3);
     if (!avx512) {
       EXPECT_EQ(resumed.temperature(), original.temperature());
       EXPECT_TRUE((resumed.state().position == original.state().position).all());

@@ -32,14 +32,14 @@ namespace {
 // side, EwaldRealSpace's m = 1) cost per candidate pair N (N - 1) / 2; the cell path per pair
 // within r_c; the reciprocal sum per half-space k-vector and particle (both passes). Per
 // instruction-set level of the kernels (isa.h): without AVX-512 (AVX2, and baseline x86-64 with
-// no model of its own) the real space costs 1.5x, the reciprocal sums 1.3x (kernel_benchmark
-// BM_ErfcSum and BM_EwaldReciprocal, GRANQ_BENCH_KERNELS=portable against the default, in one
-// run on the AVX-512 machine).
+// no model of its own) the cell path costs 1.5x, all pairs 4.3x (AVX-512 has an all-pairs kernel
+// of its own), the reciprocal sums 1.3x (kernel_benchmark BM_ErfcSum and BM_EwaldReciprocal,
+// GRANQ_BENCH_KERNELS=portable against the default, in one run on the AVX-512 machine).
 struct EwaldCostModel {
   double all_pairs, cell_pair, reciprocal;
 };
 constexpr EwaldCostModel kAvx512EwaldModel{.all_pairs = 2.0, .cell_pair = 8.0, .reciprocal = 0.5};
-constexpr EwaldCostModel kAvx2EwaldModel{.all_pairs = 3.0, .cell_pair = 12.0, .reciprocal = 0.65};
+constexpr EwaldCostModel kAvx2EwaldModel{.all_pairs = 8.6, .cell_pair = 12.0, .reciprocal = 0.65};
 
 // Number of k-vectors with |n| <= n_max in the half space, for n_max = 0, 1, ...: counted up to
 // kCounted, beyond as the half-sphere volume (2 pi / 3) n_max^3 (relative error ~1 / n_max).

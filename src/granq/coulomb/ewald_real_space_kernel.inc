@@ -641,6 +641,56 @@ template <bool kMinimumImage>
                                               double yi, double zi, double qi, PairBuffer& b,
                                               int count, Lanes& acc, int own_begin, int own_end) {
   const double cutoff2 = k.cutoff2, length = k.length, half = 0.5 * k.length;
+#if GRANQ_RS_AVX2
+  // Four candidates at a time, left-packed as in PackFromList (the scalar loop's branches on the
+  // nearest image mispredicted half the time). The nearest image subtracts and adds length or
+  // +0, as the scalar loop's length * 0.0 or 1.0 does, so the same bits.
+  int64_t* __restrict bi = b.index.data();
+  const __m256d rc2 = _mm256_set1_pd(cutoff2), zero = _mm256_setzero_pd();
+  const __m256d vxi = _mm256_set1_pd(xi), vyi = _mm256_set1_pd(yi), vzi = _mm256_set1_pd(zi);
+  const __m256d sx = _mm256_set1_pd(s.sx), sy = _mm256_set1_pd(s.sy), sz = _mm256_set1_pd(s.sz);
+  const __m256d vlength = _mm256_set1_pd(length), vhalf = _mm256_set1_pd(half),
+                vminus_half = _mm256_set1_pd(-half);
+  const __m256i lane = _mm256_setr_epi64x(0, 1, 2, 3);
+  auto nearest4 = [&](__m256d d) {
+    if (!kMinimumImage) return d;
+    d = _mm256_sub_pd(d, _mm256_and_pd(_mm256_cmp_pd(d, vhalf, _CMP_GT_OQ), vlength));
+    return _mm256_add_pd(d, _mm256_and_pd(_mm256_cmp_pd(d, vminus_half, _CMP_LT_OQ), vlength));
+  };
+  for (int j = s.begin; j < s.end; j += 4) {
+    const __m256i entry = _mm256_add_epi64(_mm256_set1_epi64x(j), lane);
+    const __m256i valid = _mm256_cmpgt_epi64(_mm256_set1_epi64x(s.end), entry);
+    // Masked loads: the lanes past the segment end are not read (the arrays end at N).
+    const __m256d dx =
+        nearest4(_mm256_sub_pd(vxi, _mm256_add_pd(_mm256_maskload_pd(k.x + j, valid), sx)));
+    const __m256d dy =
+        nearest4(_mm256_sub_pd(vyi, _mm256_add_pd(_mm256_maskload_pd(k.y + j, valid), sy)));
+    const __m256d dz =
+        nearest4(_mm256_sub_pd(vzi, _mm256_add_pd(_mm256_maskload_pd(k.z + j, valid), sz)));
+    const __m256d r2 = _mm256_add_pd(_mm256_add_pd(_mm256_mul_pd(dx, dx), _mm256_mul_pd(dy, dy)),
+                                     _mm256_mul_pd(dz, dz));
+    const __m256d in = _mm256_and_pd(
+        _mm256_castsi256_pd(valid),
+        _mm256_and_pd(_mm256_cmp_pd(r2, rc2, _CMP_LT_OQ), _mm256_cmp_pd(r2, zero, _CMP_GT_OQ)));
+    const int mask = _mm256_movemask_pd(in);
+    const __m256i perm = _mm256_load_si256(reinterpret_cast<const __m256i*>(kLeftPack[mask]));
+    auto pack = [&](double* out, __m256d v) {
+      _mm256_storeu_pd(out + count, _mm256_castsi256_pd(
+                                        _mm256_permutevar8x32_epi32(_mm256_castpd_si256(v), perm)));
+    };
+    pack(b.dx.data(), dx);
+    pack(b.dy.data(), dy);
+    pack(b.dz.data(), dz);
+    pack(b.r2.data(), r2);
+    pack(b.q.data(), _mm256_maskload_pd(k.q + j, valid));
+    _mm256_storeu_si256(reinterpret_cast<__m256i*>(bi + count),
+                        _mm256_permutevar8x32_epi32(entry, perm));
+    count += __builtin_popcount(mask);
+    // Up to 3 past kCapacity (the buffers hold kBufferSize); Flush keeps the lanes by position.
+    if (count >= kCapacity) count = Flush(k, b, count, qi, acc, own_begin, own_end);
+  }
+  return count;
+#endif
   auto nearest = [&](double d) {
     if (!kMinimumImage) return d;
     d -= length * static_cast<double>(d > half);

@@ -149,7 +149,8 @@ std::vector<int> FriendlySizes(int lo, int hi) {
 // AVX2 / AVX-512 measured for each kernel in one run on the AVX-512 machine (GRANQ_BENCH_KERNELS
 // =portable against the default): real space 1.42, 1.42, 1.42, 1.45, 1.40, 1.64, 1.59, 1.63 at
 // the table's x (the first extrapolated), the stencils 1.0 (p = 3), 1.07, 1.18, 1.18 and 1.12
-// (p = 7), the FFTs 1.35. So a CPU of each kind tunes the same
+// (p = 7), the FFTs 1.35; all pairs (r_c = L/2, one cell) 4.3, where AVX-512 has a kernel of its
+// own (BM_ErfcSum at N = 1000: 1.06 ms against 4.53). So a CPU of each kind tunes the same
 // way every time (results stay reproducible), and an AVX2 one shifts work from the real space to
 // the mesh.
 struct CostModel {
@@ -159,6 +160,7 @@ struct CostModel {
   double stencil_ns[kPppmMaxOrder + 1];
   double fft_ns_per_point;           // up to M = 64
   double fft_ns_per_point_doubling;  // added per doubling of M beyond
+  double all_pairs_scale;            // of the all-pairs costs below (AVX-512: 1)
 };
 
 constexpr CostModel kAvx512Model{
@@ -167,7 +169,8 @@ constexpr CostModel kAvx512Model{
     .real_slope = 17.5,
     .stencil_ns = {0.0, 30.0, 38.0, 48.0, 63.0, 79.0, 110.0, 147.0},
     .fft_ns_per_point = 10.0,
-    .fft_ns_per_point_doubling = 3.0};
+    .fft_ns_per_point_doubling = 3.0,
+    .all_pairs_scale = 1.0};
 
 constexpr CostModel kAvx2Model{
     .real_x = {0.0, 3.375, 8.0, 15.6, 27.0, 42.9, 64.0, 125.0},
@@ -175,7 +178,8 @@ constexpr CostModel kAvx2Model{
     .real_slope = 28.5,
     .stencil_ns = {0.0, 30.0, 38.0, 48.0, 67.0, 93.0, 130.0, 165.0},
     .fft_ns_per_point = 13.5,
-    .fft_ns_per_point_doubling = 4.0};
+    .fft_ns_per_point_doubling = 4.0,
+    .all_pairs_scale = 4.3};
 
 const CostModel& CostModelOf(IsaLevel isa) {
   return isa == IsaLevel::kV4 ? kAvx512Model : kAvx2Model;
@@ -191,12 +195,10 @@ Cost ModelCost(const CostModel& model, Eigen::Index n, double length, double cut
   const double particles = static_cast<double>(n);
   const double volume = length * length * length;
   const double x = particles / volume * cutoff * cutoff * cutoff;
-  // The all-pairs path relative to the AVX-512 figures (~1.5 ns per candidate, ~8 ns per pair
-  // inside r_c), by the ratio of the table's first entries.
-  const double all_pairs_scale = model.real_ns[0] / kAvx512Model.real_ns[0];
   double real;
   if (std::floor(length / cutoff) < 3) {
-    real = all_pairs_scale * particles * (1.5 * particles + 8.0 * x * 4.0 * kPi / 3.0);
+    // All pairs: ~1.5 ns per candidate, ~8 ns per pair inside r_c with AVX-512.
+    real = model.all_pairs_scale * particles * (1.5 * particles + 8.0 * x * 4.0 * kPi / 3.0);
   } else if (x >= model.real_x[7]) {
     real = particles * (model.real_ns[7] + model.real_slope * (x - model.real_x[7]));
   } else {
