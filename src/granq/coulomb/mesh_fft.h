@@ -70,7 +70,10 @@ class MeshFft {
   virtual void Backward(const double* k_x, const double* k_column, double* field, bool tasks) = 0;
 };
 
-// The own transforms for even M >= 8 whose only prime factors are 2, 3, 5 and 7, FFTW otherwise.
+// The own transforms for even M >= 8 whose only prime factors are 2, 3, 5 and 7, FFTW otherwise:
+// one fixed rule for every CPU kind, never a timing at run time, so the bits are reproducible.
+// On the AVX-512 machine the own transforms beat FFTW at the tuner's sizes compiled for AVX-512
+// and for AVX2 alike (kernel_benchmark BM_MeshFftBackends; README, Coulomb).
 // `real`: a real mesh of the layout from fftw_malloc, for the FFTW plans, which then run on every
 // mesh passed to Forward and Backward: those must share its alignment (any fftw::RealBuffer of
 // layout.real_size() does). `threads`: the team size, also of an enclosing region for `tasks`.
