@@ -143,7 +143,9 @@ TEST(MinimumImageCoulomb, BackgroundConstantIsTheCubeIntegralOfInverseDistance) 
 // space when it takes all pairs): FMA and a refined reciprocal square root put them ~1e-13 apart
 // on an AVX-512 CPU, and they are the same code elsewhere. Everything else (the real-space cells,
 // the Ewald reciprocal sums, the PPPM mesh kernels and own FFTs) runs the same IEEE operations at
-// every instruction set: the same bits on any CPU, which kPortable checks here on AVX-512.
+// every instruction set: the same bits on any CPU, which kPortable checks here on AVX-512. (The
+// tuned case holds because both kinds' cost models tune this gas alike; the fixed-parameter
+// cases below do not depend on the tuners.)
 void ExpectPortableMatchesAuto(const char* what,
                                const std::function<std::unique_ptr<CoulombSolver>(Kernels)>& make,
                                const Eigen::ArrayX3d& r, double energy_scale, bool same_bits) {
