@@ -116,11 +116,20 @@ TEST_F(StudyService, AKillNineInTheMiddleOfAStudyAndARestartFinishEveryRun) {
   const Study submitted = SubmitStudy(d, TwoByTwoStudy());
   ASSERT_EQ(submitted.points(), 4);
   ASSERT_EQ(submitted.runs(), 8);
-  // The middle: a run has finished, another is running with a checkpoint behind it or not.
+  // The middle: a run has finished, another is running with a checkpoint behind it or not and
+  // at least half of its 6000 steps to go (so that it is still running at the kill, also on a
+  // loaded machine: a run that ends between the look and the kill is recovered as finished).
+  std::string victim;
   const Study middle = WaitForStudy(
       d, submitted.id(),
-      [](const Study& s) { return s.counts().succeeded() >= 1 && s.counts().running() >= 1; },
-      "a finished and a running run");
+      [&](const Study& s) {
+        if (s.counts().succeeded() < 1 || s.counts().running() < 1) return false;
+        for (const auto& run : StudyRuns(d, submitted.id())) {
+          if (run.state() == granq::v1::RUNNING && run.step() <= 3000) victim = run.id();
+        }
+        return !victim.empty();
+      },
+      "a finished run and a running one with half of its steps to go");
   ASSERT_LT(middle.counts().succeeded(), 8) << "the study ended before the kill";
   ASSERT_EQ(d.Stop(SIGKILL), 128 + SIGKILL);
 
@@ -147,8 +156,13 @@ TEST_F(StudyService, AKillNineInTheMiddleOfAStudyAndARestartFinishEveryRun) {
     EXPECT_EQ(run.step(), 6000) << run.id();
     EXPECT_EQ(run.telemetry_samples(), 61) << run.id();  // steps 0, 100, ..., 6000: no duplicate
     cells.insert({run.point(), run.replica()});
+    bool restarted = false;
     for (const auto& warning : run.warnings()) {
-      if (warning.find("granqd restarted") != std::string::npos) ++resumed;
+      if (warning.find("granqd restarted") != std::string::npos) restarted = true;
+    }
+    resumed += restarted;
+    if (run.id() == victim) {
+      EXPECT_TRUE(restarted) << "Recover did not resume " << victim;
     }
   }
   EXPECT_EQ(cells.size(), 8u);
