@@ -74,6 +74,25 @@ template <bool kTail>
 }
 
 #if GRANQ_RS_AVX2
+// Left packing (AVX2 has no compress): the lanes set in `in` go to the front of the destination,
+// in order, by a permutation of the 32-bit halves (kLeftPack) and a full-width store.
+struct LeftPack {
+  explicit LeftPack(__m256d in) {
+    const int mask = _mm256_movemask_pd(in);
+    perm = _mm256_load_si256(reinterpret_cast<const __m256i*>(kLeftPack[mask]));
+    lanes = __builtin_popcount(mask);
+  }
+  void Store(double* out, __m256d v) const {
+    _mm256_storeu_pd(
+        out, _mm256_castsi256_pd(_mm256_permutevar8x32_epi32(_mm256_castpd_si256(v), perm)));
+  }
+  void Store(int64_t* out, __m256i v) const {
+    _mm256_storeu_si256(reinterpret_cast<__m256i*>(out), _mm256_permutevar8x32_epi32(v, perm));
+  }
+  __m256i perm;
+  int lanes;  // packed
+};
+
 // PairTerms on 4-lane vectors: packed pair s + l goes to lane l mod 8 of acc, as there. kVecs
 // vectors of 4 pairs from s at once (the polynomials are long dependency chains); lanes at or
 // past `count` (relative to s) load dx = 1 (finite terms) and add +0 to the sums, which leaves
@@ -412,8 +431,7 @@ GRANQ_AVX512 inline double LaneSum512(__m512d v) {
     count += __builtin_popcount(in);
   }
 #elif GRANQ_RS_AVX2
-  // Left packing: the lanes in r_c are moved to the front by a permutation of the 32-bit halves
-  // (kLeftPack[mask]) and stored at full width; the reactions find their entries by index.
+  // Left packing (LeftPack) of the lanes in r_c; the reactions find their entries by index.
   int64_t* __restrict bi = b.index.data();
   const __m256d rc2 = _mm256_set1_pd(k.cutoff2), zero = _mm256_setzero_pd();
   const __m256d vxi = _mm256_set1_pd(xi), vyi = _mm256_set1_pd(yi), vzi = _mm256_set1_pd(zi);
@@ -428,19 +446,13 @@ GRANQ_AVX512 inline double LaneSum512(__m512d v) {
                                      _mm256_mul_pd(dz, dz));
     const __m256d in = _mm256_and_pd(valid, _mm256_and_pd(_mm256_cmp_pd(r2, rc2, _CMP_LT_OQ),
                                                           _mm256_cmp_pd(r2, zero, _CMP_GT_OQ)));
-    const int mask = _mm256_movemask_pd(in);
-    const __m256i perm = _mm256_load_si256(reinterpret_cast<const __m256i*>(kLeftPack[mask]));
-    auto pack = [&](double* out, __m256d v) {
-      _mm256_storeu_pd(out + count, _mm256_castsi256_pd(
-                                        _mm256_permutevar8x32_epi32(_mm256_castpd_si256(v), perm)));
-    };
-    pack(bx, dx);
-    pack(by, dy);
-    pack(bz, dz);
-    pack(bq, _mm256_loadu_pd(lq + e));
-    _mm256_storeu_si256(reinterpret_cast<__m256i*>(bi + count),
-                        _mm256_permutevar8x32_epi32(entry, perm));
-    count += __builtin_popcount(mask);
+    const LeftPack pack(in);
+    pack.Store(bx + count, dx);
+    pack.Store(by + count, dy);
+    pack.Store(bz + count, dz);
+    pack.Store(bq + count, _mm256_loadu_pd(lq + e));
+    pack.Store(bi + count, entry);
+    count += pack.lanes;
   }
 #else
   // The scalar reactions in ListCell find their entries by index.
@@ -672,25 +684,18 @@ template <bool kMinimumImage>
     const __m256d in = _mm256_and_pd(
         _mm256_castsi256_pd(valid),
         _mm256_and_pd(_mm256_cmp_pd(r2, rc2, _CMP_LT_OQ), _mm256_cmp_pd(r2, zero, _CMP_GT_OQ)));
-    const int mask = _mm256_movemask_pd(in);
-    const __m256i perm = _mm256_load_si256(reinterpret_cast<const __m256i*>(kLeftPack[mask]));
-    auto pack = [&](double* out, __m256d v) {
-      _mm256_storeu_pd(out + count, _mm256_castsi256_pd(
-                                        _mm256_permutevar8x32_epi32(_mm256_castpd_si256(v), perm)));
-    };
-    pack(b.dx.data(), dx);
-    pack(b.dy.data(), dy);
-    pack(b.dz.data(), dz);
-    pack(b.r2.data(), r2);
-    pack(b.q.data(), _mm256_maskload_pd(k.q + j, valid));
-    _mm256_storeu_si256(reinterpret_cast<__m256i*>(bi + count),
-                        _mm256_permutevar8x32_epi32(entry, perm));
-    count += __builtin_popcount(mask);
+    const LeftPack pack(in);
+    pack.Store(b.dx.data() + count, dx);
+    pack.Store(b.dy.data() + count, dy);
+    pack.Store(b.dz.data() + count, dz);
+    pack.Store(b.r2.data() + count, r2);
+    pack.Store(b.q.data() + count, _mm256_maskload_pd(k.q + j, valid));
+    pack.Store(bi + count, entry);
+    count += pack.lanes;
     // Up to 3 past kCapacity (the buffers hold kBufferSize); Flush keeps the lanes by position.
     if (count >= kCapacity) count = Flush(k, b, count, qi, acc, own_begin, own_end);
   }
-  return count;
-#endif
+#else
   auto nearest = [&](double d) {
     if (!kMinimumImage) return d;
     d -= length * static_cast<double>(d > half);
@@ -711,6 +716,7 @@ template <bool kMinimumImage>
     count += (r2 < cutoff2) & (r2 > 0.0);
     if (count >= kCapacity) count = Flush(k, b, count, qi, acc, own_begin, own_end);
   }
+#endif
   return count;
 }
 

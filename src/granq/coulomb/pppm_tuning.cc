@@ -153,9 +153,11 @@ std::vector<int> FriendlySizes(int lo, int hi) {
 // own (BM_ErfcSum at N = 1000: 1.06 ms against 4.53). So a CPU of each kind tunes the same
 // way every time (results stay reproducible), and an AVX2 one shifts work from the real space to
 // the mesh.
+// x = n r_c^3 of the real-space tables (BM_ErfcSum's cutoffs of 1.5 .. 5 mean spacings).
+constexpr double kRealX[8] = {0.0, 3.375, 8.0, 15.6, 27.0, 42.9, 64.0, 125.0};
+
 struct CostModel {
-  double real_x[8];
-  double real_ns[8];
+  double real_ns[8];  // at kRealX
   double real_slope;
   double stencil_ns[kPppmMaxOrder + 1];
   double fft_ns_per_point;           // up to M = 64
@@ -164,7 +166,6 @@ struct CostModel {
 };
 
 constexpr CostModel kAvx512Model{
-    .real_x = {0.0, 3.375, 8.0, 15.6, 27.0, 42.9, 64.0, 125.0},
     .real_ns = {200.0, 220.0, 305.0, 500.0, 830.0, 1000.0, 1320.0, 2350.0},
     .real_slope = 17.5,
     .stencil_ns = {0.0, 30.0, 38.0, 48.0, 63.0, 79.0, 110.0, 147.0},
@@ -173,7 +174,6 @@ constexpr CostModel kAvx512Model{
     .all_pairs_scale = 1.0};
 
 constexpr CostModel kAvx2Model{
-    .real_x = {0.0, 3.375, 8.0, 15.6, 27.0, 42.9, 64.0, 125.0},
     .real_ns = {284.0, 312.0, 433.0, 725.0, 1162.0, 1640.0, 2100.0, 3830.0},
     .real_slope = 28.5,
     .stencil_ns = {0.0, 30.0, 38.0, 48.0, 67.0, 93.0, 130.0, 165.0},
@@ -199,12 +199,12 @@ Cost ModelCost(const CostModel& model, Eigen::Index n, double length, double cut
   if (std::floor(length / cutoff) < 3) {
     // All pairs: ~1.5 ns per candidate, ~8 ns per pair inside r_c with AVX-512.
     real = model.all_pairs_scale * particles * (1.5 * particles + 8.0 * x * 4.0 * kPi / 3.0);
-  } else if (x >= model.real_x[7]) {
-    real = particles * (model.real_ns[7] + model.real_slope * (x - model.real_x[7]));
+  } else if (x >= kRealX[7]) {
+    real = particles * (model.real_ns[7] + model.real_slope * (x - kRealX[7]));
   } else {
     int i = 0;
-    while (x > model.real_x[i + 1]) ++i;
-    const double f = (x - model.real_x[i]) / (model.real_x[i + 1] - model.real_x[i]);
+    while (x > kRealX[i + 1]) ++i;
+    const double f = (x - kRealX[i]) / (kRealX[i + 1] - kRealX[i]);
     real = particles * (model.real_ns[i] + f * (model.real_ns[i + 1] - model.real_ns[i]));
   }
   const double points = std::pow(static_cast<double>(mesh), 3);
