@@ -43,6 +43,10 @@ void BM_MinimumImageForce(benchmark::State& state) {
     state.SkipWithError("no AVX-512 on this CPU");
     return;
   }
+  if (kernel == MinimumImageCoulomb::Kernel::kAvx2 && !MinimumImageCoulomb::CpuHasAvx2()) {
+    state.SkipWithError("no AVX2 and FMA on this CPU");
+    return;
+  }
   Simulation sim(Gas(n, 1));
   MinimumImageCoulomb solver(sim.box(), 0.5, n, threads, kernel);
   Eigen::ArrayX3d force;
@@ -53,11 +57,11 @@ void BM_MinimumImageForce(benchmark::State& state) {
   state.counters["flops/s"] =
       benchmark::Counter(kFlopsPerPair * pairs, benchmark::Counter::kIsIterationInvariantRate);
 }
-// Third argument: kernel (1 = AVX-512, 2 = portable).
+// Third argument: kernel (1 = AVX-512, 2 = portable, 3 = AVX2, the kernel below AVX-512). The
+// flops/s counter counts the AVX-512 kernel's operations per pair for all three.
 BENCHMARK(BM_MinimumImageForce)
     ->ArgsProduct({{100, 1000, 4000}, {1, 2}, {1}})
-    ->Args({1000, 1, 2})
-    ->Args({1000, 2, 2})
+    ->ArgsProduct({{1000, 4000}, {1, 2}, {2, 3}})
     ->ArgNames({"N", "threads", "kernel"})
     ->Unit(benchmark::kMicrosecond)
     ->UseRealTime();

@@ -16,7 +16,7 @@
 # Environment: REPS (repetitions, default 3), TARGET (seconds per timed run, default 2),
 # BUILD_DIR (default build), WORKDIR (scratch, default $BUILD_DIR/bench-lammps/work),
 # GRANQ_KERNELS (auto or portable: granq-sim --kernels, portable = what a CPU without AVX-512
-# runs, to measure that kind on an AVX-512 machine; the README table is then left alone).
+# runs, to measure that kind on an AVX-512 machine; its tables go to README's *-portable markers).
 # Installs what it needs from Debian (lammps, openmpi-bin, gromacs, g++, python3, python3-numpy,
 # time) and builds granq with deploy/setup.sh if build/bin/granq-sim is missing.
 set -euo pipefail
@@ -72,11 +72,9 @@ args=(--granq-sim "$BUILD_DIR/bin/granq-sim" --lmp "$(command -v lmp || echo lmp
       --workdir "$WORKDIR" --results "$RESULTS" --readme README.md)
 [ -z "${REPS:-}" ] || args+=(--reps "$REPS")
 [ -z "${TARGET:-}" ] || args+=(--target "$TARGET")
-if [ -n "${GRANQ_KERNELS:-}" ]; then
-  args+=(--granq-kernels "$GRANQ_KERNELS")
-  # Not the machine's own kind: a table of its own, not README's.
-  [ "$GRANQ_KERNELS" = auto ] || extra+=(--no-readme)
-fi
+# portable: README's tables of their own (the lammps-table-portable and scaling-table-portable
+# markers), beside the machine's own.
+[ -z "${GRANQ_KERNELS:-}" ] || args+=(--granq-kernels "$GRANQ_KERNELS")
 start=$(date +%s)
 "$PYTHON" tests/benchmarks/side_by_side.py "${args[@]}" "${extra[@]}"
 echo "lammps_side_by_side.sh: $(( $(date +%s) - start )) s; table in $RESULTS" >&2

@@ -1144,6 +1144,12 @@ def write_readme(readme, table, marker):
     os.rename(readme + ".tmp", readme)
 
 
+def readme_marker(marker, args):
+    """README keeps one table per kernel set: the machine's own (auto) and, from --kernels
+    portable, the AVX2 code an AVX-512 machine runs as a CPU without AVX-512 would."""
+    return marker + ("-portable" if args.granq_kernels == "portable" else "")
+
+
 # ---------------------------------------------------------------- main
 
 def machine_meta(args):
@@ -1251,7 +1257,7 @@ def main():
         with open(os.path.splitext(args.results)[0] + ".json", "w") as f:
             json.dump({"meta": meta, "scaling": results}, f, indent=1, default=str)
         if args.readme and not args.quick:
-            write_readme(args.readme, table, "scaling-table")
+            write_readme(args.readme, table, readme_marker("scaling-table", args))
             log("updated %s" % args.readme)
         log("total %.0f s" % (time.time() - start))
         return
@@ -1286,7 +1292,8 @@ def main():
         json.dump({"meta": meta, "cross_check": cross, "rows": rows}, f, indent=1, default=str)
     log("wrote %s" % args.results)
     if args.readme and not args.quick and not args.only_n:
-        write_readme(args.readme, "#" + table, "lammps-table")  # "## title" -> "### title"
+        # "## title" -> "### title"
+        write_readme(args.readme, "#" + table, readme_marker("lammps-table", args))
         log("updated %s" % args.readme)
 
 

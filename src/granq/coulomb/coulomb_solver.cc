@@ -34,10 +34,9 @@ std::unique_ptr<CoulombSolver> MakeCoulombSolver(const SimulationConfig& config,
   if (config.charge == 0.0) return std::make_unique<NoCoulomb>();
   switch (config.coulomb_method) {
     case CoulombMethod::kMinimumImage:
-      return std::make_unique<MinimumImageCoulomb>(
-          box, config.charge, config.particles, config.threads,
-          config.kernels == Kernels::kPortable ? MinimumImageCoulomb::Kernel::kPortable
-                                               : MinimumImageCoulomb::Kernel::kAuto);
+      return std::make_unique<MinimumImageCoulomb>(box, config.charge, config.particles,
+                                                   config.threads,
+                                                   MinimumImageCoulomb::KernelFor(config.kernels));
     case CoulombMethod::kEwald: {
       const double scale = CoulombForceScale(config, box);
       return std::make_unique<EwaldCoulomb>(

@@ -10,8 +10,10 @@
 #if defined(__x86_64__)
 #include <immintrin.h>
 
+#include "granq/coulomb/avx2_math.h"
 #include "granq/coulomb/avx512_math.h"
 #define GRANQ_HAVE_AVX512_KERNEL 1
+#define GRANQ_HAVE_AVX2_KERNEL 1
 // GCC 12's AVX-512 reductions and roundscale start from _mm512_undefined_pd(), which its own
 // -Wuninitialized then reports when inlined here; the values are never read.
 #pragma GCC diagnostic ignored "-Wuninitialized"
@@ -24,7 +26,8 @@ namespace {
 // Fixed, thread-count independent: enough chunks to balance 2-16 threads dynamically.
 constexpr int kChunks = 16;
 
-// Rows per register block of the AVX-512 kernel; chunk boundaries are multiples of it.
+// Rows per register block of the AVX-512 kernel and per group of the AVX2 kernel; chunk
+// boundaries are multiples of it.
 constexpr Eigen::Index kRowBlock = 4;
 
 // Columns per tile: x, y, z and the three force columns of a tile take 6 * 8 * 512 = 24 KiB,
@@ -257,7 +260,205 @@ GRANQ_AVX512 double AccumulateRowsAvx512(Eigen::Index begin, Eigen::Index end, E
 }
 #endif  // GRANQ_HAVE_AVX512_KERNEL
 
+// ---- AVX2 kernel -------------------------------------------------------------------------
+//
+// For CPUs with AVX2 and FMA but no AVX-512: four doubles per register and no reciprocal square
+// root in double precision. 1/r comes from one of two resources:
+//  - IEEE sqrt and division on the divider, a unit of its own that is not pipelined (~12 cycles
+//    per vector of 4 pairs on Zen 5 for both, more on Intel), 2 uops;
+//  - a float seed (bit trick and two Newton steps on r^2 rounded to float) refined in double
+//    on the FMA pipes (InverseSqrtRefined, avx2_math.h): ~18 uops, all IEEE-specified.
+// The rest of a pair (differences, nearest image, r^2, 1/r^3, 6 force FMAs, energy) is 21
+// floating-point uops per vector, ~8 cycles of the floating-point pipes (measured without any
+// 1/r). Either path alone saturates one resource and leaves the other idle: all rows on the
+// divider run at its ~12 cycles per vector, all on the refined seed at the pipes' ~16. So in
+// every group of 4 rows, rows 0 to 2 go to the divider and row 3 to the refined rsqrt, and the
+// two work side by side. Measured on AMD EPYC (Zen 5), N = 1000 and 4000, against this split
+// with a vrsqrtps seed: all rows on the divider +12%, all on rsqrt +24%, 2 of 4 on rsqrt +3% and
+// +8%, 1 of 8 +7%. The IEEE-only seed of InverseSqrtRefined costs 5-10 % more than vrsqrtps
+// there, and the split still beats all rows on the divider by 3-5 %.
+//
+// Structure: a column vector (4 particles j .. j + 3: positions and the Newton's-third-law force
+// sums) stays in registers while the rows of a row tile stream past it; the rows' force sums
+// live in an L1 buffer (row_force), one vector of 4 partial sums per row and coordinate, added
+// up once per tile. The terms of one row and column vector form a dependency chain of ~65
+// cycles (sqrt and division alone ~35), and the out-of-order window holds only ~110
+// floating-point operations (measured: independent chains of dependent FMAs stop overlapping
+// beyond that), i.e. ~3 such chains: a loop body of one row runs latency-bound, far below the
+// pipes' throughput. This is why the first attempt (4 rows x 4 columns in registers, float rsqrt
+// and two third-order steps, all rows) ran 1.4x slower than the portable kernel (900 vs 640 us,
+// N = 1000): a chain of ~80 cycles per vector and 35 uops, and 24 live vectors for 16 registers, so
+// the 12 row-force sums went through the stack every iteration and the 12 row coordinates were
+// reloaded. Here the row loop is software-pipelined in groups of 4 rows through a stage buffer in
+// L1 (dx, dy, dz, 1/r per row): the iteration that computes the differences, r^2 and 1/r of group g
+// also adds the force sums of group g - 2, whose 1/r are ready by then, so the window is filled
+// with operations that can issue. No spills: the loop keeps the column vector, its 4 sums and the
+// temporaries in registers, the buffers are addressed directly.
+//
+// Rows inside the column vector (the pairs of a block of 4 with itself) and a last vector with
+// fewer than 4 columns take the masked, unpipelined path (MaskedRow, IEEE 1/r).
+//
+// Results are deterministic and the same on every CPU with AVX2 and FMA: a fixed order of every
+// sum, and only operations IEEE 754 specifies (no vrsqrtps, whose estimate differs by vendor).
+#ifdef GRANQ_HAVE_AVX2_KERNEL
+namespace avx2_kernel {
+
+using granq::avx2::InverseSqrtIeee;
+using granq::avx2::InverseSqrtRefined;
+using granq::avx2::NearestImage;
+
+// Rows per row tile: their force sums (3 vectors) and stage buffer (4 vectors) take
+// 128 * 7 * 32 B = 28 KiB of L1.
+constexpr Eigen::Index kRowTile = 128;
+// Groups between the first stage (differences, 1/r) and the force sums of the same rows.
+constexpr Eigen::Index kStageLag = 2;
+
+GRANQ_AVX2 inline double HorizontalSum(__m256d v) {
+  const __m128d pair = _mm_add_pd(_mm256_castpd256_pd128(v), _mm256_extractf128_pd(v, 1));
+  return _mm_cvtsd_f64(_mm_add_sd(pair, _mm_unpackhi_pd(pair, pair)));
+}
+
+// The column vector and its force sums (minus the force on the column particles).
+struct Columns {
+  __m256d x, y, z;
+  __m256d fx, fy, fz, inv_r_sum;
+};
+
+// Pair forces d / |d|^3 into the row's and the columns' sums, 1/|d| into the energy.
+GRANQ_AVX2 inline void AddPairForces(__m256d dx, __m256d dy, __m256d dz, __m256d inv_r,
+                                     __m256d* row_force, Columns& c) {
+  const __m256d inv_r3 = _mm256_mul_pd(_mm256_mul_pd(inv_r, inv_r), inv_r);
+  row_force[0] = _mm256_fmadd_pd(dx, inv_r3, row_force[0]);
+  row_force[1] = _mm256_fmadd_pd(dy, inv_r3, row_force[1]);
+  row_force[2] = _mm256_fmadd_pd(dz, inv_r3, row_force[2]);
+  c.fx = _mm256_fmadd_pd(dx, inv_r3, c.fx);
+  c.fy = _mm256_fmadd_pd(dy, inv_r3, c.fy);
+  c.fz = _mm256_fmadd_pd(dz, inv_r3, c.fz);
+  c.inv_r_sum = _mm256_add_pd(c.inv_r_sum, inv_r);
+}
+
+// Row i against the column vector, only the lanes set in `lanes` (the pairs of a 4-row block
+// with itself, a last vector with fewer than 4 columns); not pipelined, IEEE 1/r.
+GRANQ_AVX2 inline void MaskedRow(Eigen::Index i, const double* x, const double* y, const double* z,
+                                 __m256d lanes, __m256d* row_force, Columns& c) {
+  const __m256d dx = NearestImage(_mm256_sub_pd(_mm256_broadcast_sd(x + i), c.x));
+  const __m256d dy = NearestImage(_mm256_sub_pd(_mm256_broadcast_sd(y + i), c.y));
+  const __m256d dz = NearestImage(_mm256_sub_pd(_mm256_broadcast_sd(z + i), c.z));
+  const __m256d r2 = _mm256_fmadd_pd(dz, dz, _mm256_fmadd_pd(dy, dy, _mm256_mul_pd(dx, dx)));
+  // The masked lanes (r2 = 0 for i's own lane, anything for missing columns) become 0 here,
+  // before any sum.
+  AddPairForces(dx, dy, dz, _mm256_and_pd(InverseSqrtIeee(r2), lanes), row_force, c);
+}
+
+// Rows [begin, end) (begin a multiple of kRowBlock) against all j > i; returns the sum of 1/s.
+GRANQ_AVX2 double AccumulateRowsAvx2(Eigen::Index begin, Eigen::Index end, Eigen::Index n,
+                                     const double* x, const double* y, const double* z, double* bx,
+                                     double* by, double* bz) {
+  alignas(32) __m256d row_force[kRowTile][3];
+  // Per row: dx, dy, dz, 1/|d| against the current column vector.
+  alignas(32) __m256d stage[kRowTile][4];
+  __m256d energy = _mm256_setzero_pd();
+  const __m256i lane_index = _mm256_setr_epi64x(0, 1, 2, 3);
+  for (Eigen::Index r0 = begin; r0 < end; r0 += kRowTile) {
+    const Eigen::Index r1 = std::min(r0 + kRowTile, end);
+    for (Eigen::Index t = 0; t < r1 - r0; ++t)
+      row_force[t][0] = row_force[t][1] = row_force[t][2] = _mm256_setzero_pd();
+    // Column vectors from the tile's first row on (r0 is a multiple of 4): rows below the
+    // vector take all its lanes, rows inside it the lanes past them.
+    for (Eigen::Index j = r0; j < n; j += 4) {
+      const Eigen::Index count = std::min<Eigen::Index>(4, n - j);
+      const __m256i valid = _mm256_cmpgt_epi64(_mm256_set1_epi64x(count), lane_index);
+      Columns c;
+      if (count == 4) {
+        c.x = _mm256_loadu_pd(x + j);
+        c.y = _mm256_loadu_pd(y + j);
+        c.z = _mm256_loadu_pd(z + j);
+      } else {
+        c.x = _mm256_maskload_pd(x + j, valid);
+        c.y = _mm256_maskload_pd(y + j, valid);
+        c.z = _mm256_maskload_pd(z + j, valid);
+      }
+      c.fx = c.fy = c.fz = c.inv_r_sum = _mm256_setzero_pd();
+      const Eigen::Index below = std::min(r1, j) - r0;  // rows r0 .. r0 + below - 1 < j
+      Eigen::Index t = 0;
+      if (count == 4) {
+        const Eigen::Index groups = below / kRowBlock;
+        for (Eigen::Index g = 0; g < groups + kStageLag; ++g) {
+          if (g < groups) {
+            // First stage of group g: differences and r^2 of its 4 rows, then their 1/r (the
+            // last row's on the FMA pipes, the others' on the divider).
+            __m256d* first = stage[kRowBlock * g];
+            for (int k = 0; k < kRowBlock; ++k) {
+              const Eigen::Index i = r0 + kRowBlock * g + k;
+              const __m256d dx = NearestImage(_mm256_sub_pd(_mm256_broadcast_sd(x + i), c.x));
+              const __m256d dy = NearestImage(_mm256_sub_pd(_mm256_broadcast_sd(y + i), c.y));
+              const __m256d dz = NearestImage(_mm256_sub_pd(_mm256_broadcast_sd(z + i), c.z));
+              first[4 * k] = dx;
+              first[4 * k + 1] = dy;
+              first[4 * k + 2] = dz;
+              first[4 * k + 3] =
+                  _mm256_fmadd_pd(dz, dz, _mm256_fmadd_pd(dy, dy, _mm256_mul_pd(dx, dx)));
+            }
+            for (int k = 0; k < kRowBlock - 1; ++k)
+              first[4 * k + 3] = InverseSqrtIeee(first[4 * k + 3]);
+            first[4 * kRowBlock - 1] = InverseSqrtRefined(first[4 * kRowBlock - 1]);
+          }
+          if (g >= kStageLag) {
+            // Second stage of group g - kStageLag: the force sums.
+            for (int k = 0; k < kRowBlock; ++k) {
+              const Eigen::Index s = kRowBlock * (g - kStageLag) + k;
+              AddPairForces(stage[s][0], stage[s][1], stage[s][2], stage[s][3], row_force[s], c);
+            }
+          }
+        }
+        t = groups * kRowBlock;
+      }
+      const __m256d valid_lanes = _mm256_castsi256_pd(valid);
+      for (; t < below; ++t) MaskedRow(r0 + t, x, y, z, valid_lanes, row_force[t], c);
+      for (Eigen::Index i = std::max(r0, j); i < std::min(r1, j + 4); ++i) {
+        // A row inside the vector: the lanes of columns past it.
+        const __m256i past = _mm256_cmpgt_epi64(lane_index, _mm256_set1_epi64x(i - j));
+        MaskedRow(i, x, y, z, _mm256_castsi256_pd(_mm256_and_si256(past, valid)), row_force[i - r0],
+                  c);
+      }
+      energy = _mm256_add_pd(energy, c.inv_r_sum);
+      // Newton's third law: the columns get minus the sum over the tile's rows.
+      if (count == 4) {
+        _mm256_storeu_pd(bx + j, _mm256_sub_pd(_mm256_loadu_pd(bx + j), c.fx));
+        _mm256_storeu_pd(by + j, _mm256_sub_pd(_mm256_loadu_pd(by + j), c.fy));
+        _mm256_storeu_pd(bz + j, _mm256_sub_pd(_mm256_loadu_pd(bz + j), c.fz));
+      } else {
+        _mm256_maskstore_pd(bx + j, valid, _mm256_sub_pd(_mm256_maskload_pd(bx + j, valid), c.fx));
+        _mm256_maskstore_pd(by + j, valid, _mm256_sub_pd(_mm256_maskload_pd(by + j, valid), c.fy));
+        _mm256_maskstore_pd(bz + j, valid, _mm256_sub_pd(_mm256_maskload_pd(bz + j, valid), c.fz));
+      }
+    }
+    for (Eigen::Index t = 0; t < r1 - r0; ++t) {
+      bx[r0 + t] += HorizontalSum(row_force[t][0]);
+      by[r0 + t] += HorizontalSum(row_force[t][1]);
+      bz[r0 + t] += HorizontalSum(row_force[t][2]);
+    }
+  }
+  return HorizontalSum(energy);
+}
+
+}  // namespace avx2_kernel
+#endif  // GRANQ_HAVE_AVX2_KERNEL
+
 }  // namespace
+
+bool MinimumImageCoulomb::CpuHasAvx2() {
+#ifdef GRANQ_HAVE_AVX2_KERNEL
+  return __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma");
+#else
+  return false;
+#endif
+}
+
+MinimumImageCoulomb::Kernel MinimumImageCoulomb::KernelFor(Kernels kernels) {
+  if (kernels == Kernels::kAuto) return Kernel::kAuto;
+  return CpuHasAvx2() ? Kernel::kAvx2 : Kernel::kPortable;
+}
 
 bool MinimumImageCoulomb::CpuHasAvx512() {
 #ifdef GRANQ_HAVE_AVX512_KERNEL
@@ -274,9 +475,13 @@ MinimumImageCoulomb::MinimumImageCoulomb(const PeriodicBox& box, double charge,
       particles_(particles),
       threads_(std::max(1, threads)),
       kernel_(kernel) {
-  if (kernel_ == Kernel::kAuto) kernel_ = CpuHasAvx512() ? Kernel::kAvx512 : Kernel::kPortable;
+  if (kernel_ == Kernel::kAuto) {
+    kernel_ = CpuHasAvx512() ? Kernel::kAvx512 : CpuHasAvx2() ? Kernel::kAvx2 : Kernel::kPortable;
+  }
   if (kernel_ == Kernel::kAvx512 && !CpuHasAvx512())
     throw Error("minimum-image AVX-512 kernel requested on a CPU without AVX-512");
+  if (kernel_ == Kernel::kAvx2 && !CpuHasAvx2())
+    throw Error("minimum-image AVX2 kernel requested on a CPU without AVX2 and FMA");
   // Row i has N - 1 - i pairs; cut the triangle into chunks of about equal pair counts, at
   // multiples of the row block.
   const double n = static_cast<double>(particles);
@@ -312,7 +517,7 @@ double MinimumImageCoulomb::ComputeForces(const Eigen::ArrayX3d& position, Eigen
   const double* x = scaled_.col(0).data();
   const double* y = scaled_.col(1).data();
   const double* z = scaled_.col(2).data();
-  const bool avx512 = kernel_ == Kernel::kAvx512;
+  [[maybe_unused]] const Kernel kernel = kernel_;
 
   force.resize(n, 3);
   const double force_unit = charge_squared_ / (length * length);
@@ -331,8 +536,15 @@ double MinimumImageCoulomb::ComputeForces(const Eigen::ArrayX3d& position, Eigen
       std::fill(by + first, by + n, 0.0);
       std::fill(bz + first, bz + n, 0.0);
 #ifdef GRANQ_HAVE_AVX512_KERNEL
-      if (avx512) {
+      if (kernel == Kernel::kAvx512) {
         chunk_energy_[c] = AccumulateRowsAvx512(first, chunk_begin_[c + 1], n, x, y, z, bx, by, bz);
+        continue;
+      }
+#endif
+#ifdef GRANQ_HAVE_AVX2_KERNEL
+      if (kernel == Kernel::kAvx2) {
+        chunk_energy_[c] =
+            avx2_kernel::AccumulateRowsAvx2(first, chunk_begin_[c + 1], n, x, y, z, bx, by, bz);
         continue;
       }
 #endif

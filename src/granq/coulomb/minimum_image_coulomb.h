@@ -3,24 +3,48 @@
 // (Brush, Sahlin & Teller 1966; seed sec. 3.2.2).
 //
 // The energy adds the background term -(N^2 q^2 / 2L) C with C = 3 ln(2 + sqrt 3) - pi/2, the
-// integral of 1/r over the unit cube centred on the charge (docs/physics.md, Coulomb), so that it is
-// comparable with the Ewald energy of the One Component Plasma.
+// integral of 1/r over the unit cube centred on the charge (docs/physics.md, Coulomb), so that it
+// is comparable with the Ewald energy of the One Component Plasma.
 //
 // The pair sum runs in box units s = r / L (the nearest image is then s - round(s)), and the
-// forces and energy are scaled back by q^2 / L^2 and q^2 / L at the end. Two kernels:
+// forces and energy are scaled back by q^2 / L^2 and q^2 / L at the end. Three kernels:
 //  - kAvx512 (picked when the CPU has AVX-512F): explicit intrinsics; a register block of 4 rows
 //    against 8 columns per iteration, so that each column load and each Newton's-third-law
 //    update of the column forces serves 4 pairs; columns in tiles of kTile particles that stay in
-//    L1 while a chunk's rows sweep them; 1/r from vrsqrt14pd refined by two Newton-Raphson steps
+//    L1 while a chunk's rows sweep them; 1/r from vrsqrt14pd refined by one fourth-order step
 //    (relative error ~1e-16, i.e. within a few ulp of 1/sqrt);
+//  - kAvx2 (picked on CPUs with AVX2 and FMA but no AVX-512; what SimulationConfig::kernels =
+//    kPortable runs on any CPU with AVX2): explicit intrinsics, 4 columns in registers against
+//    row tiles whose force sums stay in L1. AVX2 has no double-precision rsqrt, and both ways to
+//    1/r are expensive: IEEE sqrt and division occupy the divider (a unit of its own, ~12 cycles
+//    per vector of 4 on Zen 5), a float seed refined in double costs ~18 uops on the FMA pipes.
+//    So 3 rows in 4 take the divider and 1 the refined seed (within ~1 ulp; only IEEE-specified
+//    operations, no vrsqrtps, so every CPU with AVX2 gives the same bits),
+//    and the two resources work in parallel; the row loop is software-pipelined in groups of 4
+//    rows, since one row's ~65-cycle dependency chain would otherwise leave the kernel
+//    latency-bound (minimum_image_coulomb.cc has the measurements);
 //  - kPortable: the same sums in plain C++ (8 fixed partial-sum lanes, IEEE sqrt and division),
-//    compiled for AVX2 and baseline x86-64 (target_clones); for machines without AVX-512.
-// The two differ in the last bits (FMA and the refined reciprocal square root), not more.
+//    compiled for AVX2 and baseline x86-64 (target_clones); for CPUs without AVX2, and as the
+//    reference of the tests.
+// They differ in the last bits (FMA, the refined reciprocal square root, summation order), not
+// more: relative RMS force differences <= ~1e-15.
+//
+// Force evaluation (BM_MinimumImageForce: hard-sphere gas at packing fraction 0.1, median of 5,
+// interleaved) on a 2-core AMD EPYC (Zen 5), which has AVX-512, so that kAvx2 runs there as the
+// code a CPU without AVX-512 gets (load average ~3 from other work, so the 2-thread figures are
+// the noisier):
+//                      N = 1000, 1 thread   2 threads    N = 4000, 1 thread   2 threads
+//   kPortable            685 us             428 us       10.4 ms              5.44 ms
+//   kAvx2                496 us             337 us       7.44 ms              3.94 ms
+//   kAvx512              318 us             200 us       4.85 ms              2.71 ms
+// i.e. kAvx2 is 1.27-1.40x faster than kPortable. The vendor-independent seed costs 5-10 %
+// against vrsqrtps in the fourth row (459 us and 6.78 ms on 1 thread, measured in alternation);
+// all rows on the divider take 511 us and 7.78 ms.
 //
 // Determinism: the pair triangle is cut into a fixed number of row chunks (multiples of the row
 // block), independent of the thread count; each chunk accumulates into its own force buffer and
 // the buffers are summed in chunk order, so the result is bit-identical for any number of threads
-// (for a given kernel). Not thread-safe: one instance per Simulation.
+// (for a given kernel, on any CPU that runs it). Not thread-safe: one instance per Simulation.
 #pragma once
 
 #include <vector>
@@ -34,9 +58,10 @@ class MinimumImageCoulomb final : public CoulombSolver {
   // kBackgroundConstant = 3 ln(2 + sqrt 3) - pi / 2.
   static constexpr double kBackgroundConstant = 2.380077363979553;
 
-  enum class Kernel { kAuto, kAvx512, kPortable };
+  enum class Kernel { kAuto, kAvx512, kPortable, kAvx2 };
 
-  // kAuto picks kAvx512 where the CPU supports it; asking for kAvx512 on a CPU without it throws.
+  // kAuto picks the widest kernel the CPU supports (kAvx512, else kAvx2, else kPortable); asking
+  // for kAvx512 or kAvx2 on a CPU without it throws.
   MinimumImageCoulomb(const PeriodicBox& box, double charge, Eigen::Index particles, int threads,
                       Kernel kernel = Kernel::kAuto);
 
@@ -48,6 +73,12 @@ class MinimumImageCoulomb final : public CoulombSolver {
 
   Kernel kernel() const { return kernel_; }
   static bool CpuHasAvx512();
+  static bool CpuHasAvx2();  // AVX2 and FMA
+
+  // The kernel SimulationConfig::kernels asks for: kAuto for Kernels::kAuto; for
+  // Kernels::kPortable, what a CPU without AVX-512 runs (kAvx2 where the CPU has AVX2 and FMA,
+  // else kPortable).
+  static Kernel KernelFor(Kernels kernels);
 
  private:
   PeriodicBox box_;
