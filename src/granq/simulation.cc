@@ -52,7 +52,8 @@ void Simulation::Setup() {
       throw ConfigError("collisionDetection CONTACT_TIME needs a box side of at least 4 d");
     }
     contact_time_drift_ =
-        std::make_unique<ContactTimeDrift>(box_, config_.diameter, config_.particles);
+        std::make_unique<ContactTimeDrift>(box_, config_.diameter, config_.particles,
+                                           config_.coulomb_method == CoulombMethod::kMinimumImage);
   }
 }
 
@@ -94,8 +95,8 @@ void Simulation::Step() {
   int64_t collided = 0;
   if (contact_time_drift_) {
     // The drift with every contact collided at its time (CONTACT_TIME).
-    collided = contact_time_drift_->Drift(s, dt, *collision_,
-                                          config_.charge * config_.charge / config_.mass);
+    collided = contact_time_drift_->Drift(
+        s, dt, *collision_, config_.charge * config_.charge / config_.mass, config_.mass);
     overlap = contact_time_drift_->last_overlap();
   } else {
     s.position += dt * s.velocity;

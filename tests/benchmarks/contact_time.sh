@@ -2,8 +2,8 @@
 # collisionDetection OVERLAP against CONTACT_TIME on the dilute charged gas where the overlap
 # rule sets the step (docs/physics.md, Collision detection): N = 250, packing fraction 0.01,
 # T0 = 1.3, Gamma = 1 at T0, elastic, to t = 300, on one engine thread. Each mode runs REPEATS
-# times in alternation (the same seed); prints the medians of steps, wall seconds, collisions
-# and |Delta E| / E_kin, and the ratios. Name the CPU when quoting the figures.
+# times in alternation (the same seed); prints the medians of steps, wall seconds, collisions,
+# steps per collision and |Delta E| / E_kin, and the ratios. Name the CPU when quoting the figures.
 #   tests/benchmarks/contact_time.sh BIN_DIR [REPEATS]   (default 3)
 set -euo pipefail
 bin=$(cd "$1" && pwd)
@@ -42,7 +42,8 @@ for mode in ("OVERLAP", "CONTACT_TIME"):
     drift = abs(float(last["total_energy"]) - float(first["total_energy"])) / float(last["kinetic_energy"])
     result[mode] = (int(last["step"]), statistics.median(times[mode]), int(last["collisions"]), drift)
     print(f"{mode:13s} steps {result[mode][0]:8d}  wall {result[mode][1]:7.2f} s (median of {repeats})"
-          f"  collisions {result[mode][2]:5d}  |dE|/E_kin {drift:.1e}")
+          f"  collisions {result[mode][2]:5d}  steps/collision {result[mode][0] / max(result[mode][2], 1):6.1f}"
+          f"  |dE|/E_kin {drift:.1e}")
 o, c = result["OVERLAP"], result["CONTACT_TIME"]
 print(f"CONTACT_TIME: {o[0] / c[0]:.1f}x fewer steps, {o[1] / c[1]:.1f}x less wall time, "
       f"collision ratio {c[2] / o[2]:.3f}")

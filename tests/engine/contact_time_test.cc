@@ -1,7 +1,8 @@
 // collisionDetection: CONTACT_TIME (src/granq/collision/contact_time_drift.h; docs/physics.md,
 // Collision detection): no pair ever overlaps, a neutral elastic gas conserves its energy
 // exactly and collides at Enskog's rate, a charged dilute gas collides at the rate the seed's
-// overlap rule gives with at least 10x fewer steps, and checkpoints resume bit for bit.
+// overlap rule gives and keeps its energy as well with at least 10x fewer steps, pair forces
+// jumping at the minimum-image faces keep the energy, and checkpoints resume bit for bit.
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -140,12 +141,28 @@ TEST(ContactTime, DiluteChargedGasCollidesAsWithOverlapsInTenfoldFewerSteps) {
   RecordProperty("collision_ratio", std::to_string(ratio));
   EXPECT_NEAR(ratio, 1.0, 0.064);
   EXPECT_GT(steps[0], 10 * steps[1]);
-  // The contact-time steps are 25x longer, and velocity Verlet's energy error grows as dt^2:
-  // measured 1.1e-3 of E_kin after t = 600, against 3e-5 for OVERLAP (docs/physics.md,
-  // Collision detection). The bound, 4.5x the measured value, fails if the split of the pair
-  // kicks at the contact regresses: without the split of the drift velocity it is 7e-3, without
-  // any correction 7e-2.
-  EXPECT_LT(energy_drift[1], 5e-3);
+  // Elastic: the energy is kept at least as well as with OVERLAP, in 15x fewer steps (measured
+  // |dE| / E_kin 1.5e-5 against 2.9e-5, docs/physics.md, Collision detection). Both errors are
+  // random walks of about the same rate. The bound fails if a split regresses: without the
+  // relative force interpolated to the contact, or without the split at the image faces, the
+  // error after t = 300 was 5e-4 and 8e-4 (measured at kContactTimeReach = 0.25).
+  EXPECT_LE(energy_drift[1], energy_drift[0]);
+}
+
+TEST(ContactTime, ChargedGasKeepsItsEnergyAcrossTheMinimumImageFaces) {
+  // Gamma = 6.6, q^2 / d = 15 T: few contacts (about 60), and the pair forces jump at the faces
+  // of the minimum image several times per step. Split at the jumps, |dE| / E_kin after t = 100
+  // is 2.9e-4 (measured); plain velocity Verlet over the jumps gives 5.2e-3.
+  auto c = Gas(64, 0.01, std::sqrt(20.0), 1.3, 11, CollisionDetection::kContactTime);
+  c.stop.time = 100.0;
+  Simulation sim(c);
+  const double e0 = KineticEnergy(sim) + sim.potential_energy();
+  while (!sim.StopReached()) sim.Step();
+  const double drift =
+      std::abs(KineticEnergy(sim) + sim.potential_energy() - e0) / KineticEnergy(sim);
+  std::printf("|dE| / E_kin %.2e in %lld steps, %lld collisions\n", drift,
+              static_cast<long long>(sim.step()), static_cast<long long>(sim.collisions()));
+  EXPECT_LT(drift, 1e-3);
 }
 
 TEST(ContactTime, CheckpointResumesBitForBit) {
