@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <cmath>
 
+#include "granq/coulomb/isa.h"
 #include "granq/error.h"
 
 #if defined(__x86_64__)
@@ -449,7 +450,8 @@ GRANQ_AVX2 double AccumulateRowsAvx2(Eigen::Index begin, Eigen::Index end, Eigen
 
 bool MinimumImageCoulomb::CpuHasAvx2() {
 #ifdef GRANQ_HAVE_AVX2_KERNEL
-  return __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma");
+  // The engine's one notion of the CPU kind (x86-64-v3: AVX2, FMA and the rest of that level).
+  return CpuIsaLevel() >= IsaLevel::kV3;
 #else
   return false;
 #endif
